@@ -1,0 +1,80 @@
+# Two commands on a fresh clone: `make test` and `make demo`. Each does every set-up step itself
+# (venv from the lock, colcon build of both packages, environment) and skips what is already done.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -ec
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV := .venv
+ROOT := $(abspath .)
+STAMPS := .stamps
+BIN := $(VENV)/bin
+OUT ?= out/demo
+
+# The environment every ROS step needs (see docs of ROS2-PIP recipe in the README): the venv is the
+# ROS prefix; discovery stays on this machine.
+ROS_ENV := AMENT_PREFIX_PATH=$(ROOT)/$(VENV) CMAKE_PREFIX_PATH=$(ROOT)/$(VENV) \
+	PATH=$(ROOT)/$(BIN):$$PATH ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+
+# pip prints a warning per package for this machine's optional local indexes; they are noise.
+PIP_FILTER := sed '/is ignored: it is neither a file nor a directory/d'
+
+MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml
+
+.PHONY: help venv build test demo bench lint lock clean distclean
+
+help:
+	@echo "make test    set up (venv, colcon build) and run the test suite"
+	@echo "make demo    set up and run the demo: closed loop on sample:jacksboro, bag + report in $(OUT)"
+	@echo "make bench   run the benchmarks (prints figures and ratios)"
+	@echo "make lint    ruff on the project"
+	@echo "make lock    regenerate constraints.txt from the current venv"
+	@echo "make clean   remove build/, install/, log/ (keeps the venv)"
+
+$(STAMPS)/venv: requirements.txt constraints.txt
+	@scripts/check_platform.sh $(PYTHON)
+	@mkdir -p $(STAMPS)
+	@echo ">> creating $(VENV) and installing the locked dependencies (first run: ~2 min)"
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@$(BIN)/python -m pip install -q --disable-pip-version-check -r requirements.txt -c constraints.txt 2>&1 | $(PIP_FILTER)
+	@touch $@
+
+venv: $(STAMPS)/venv
+
+$(STAMPS)/build: $(STAMPS)/venv $(MSG_SOURCES) setup.py setup.cfg package.xml colcon_defaults.yaml
+	@echo ">> colcon build (terrain_mapping_msgs, terrain_mapping)"
+	@$(ROS_ENV) $(BIN)/colcon --log-base log build --symlink-install \
+		--event-handlers console_cohesion- status- --cmake-args -DBUILD_TESTING=OFF 2>&1 \
+		| sed "/doesn't contain any 'local_setup/d"
+	@$(BIN)/python scripts/link_workspace.py
+	@$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 | $(PIP_FILTER)
+	@# setup.cfg sends console scripts to lib/terrain_mapping/ (where `ros2 run` looks); expose them in the venv too.
+	@for exe in $(VENV)/lib/terrain_mapping/*; do ln -sf "$(ROOT)/$$exe" $(BIN)/; done
+	@touch $@
+
+build: $(STAMPS)/build
+
+test: $(STAMPS)/build
+	@# pytest exits 5 when it collected nothing: a suite that ran no test has failed.
+	@rc=0; $(ROS_ENV) $(BIN)/python -m pytest -q test $(PYTEST_ARGS) || rc=$$?; \
+		if [ $$rc -eq 5 ]; then echo "error: no tests ran" >&2; exit 1; fi; exit $$rc
+
+demo: $(STAMPS)/build
+	@$(ROS_ENV) $(BIN)/terrain-mapping demo --out $(OUT)
+
+bench: $(STAMPS)/build
+	@for b in benchmarks/bench_*.py; do echo ">> $$b"; $(ROS_ENV) $(BIN)/python $$b; done
+
+lint: $(STAMPS)/venv
+	@$(BIN)/ruff check .
+
+lock: $(STAMPS)/venv
+	@$(BIN)/python scripts/freeze_lock.py > constraints.txt
+	@echo "constraints.txt regenerated"
+
+clean:
+	rm -rf build install log $(STAMPS)/build
+
+distclean: clean
+	rm -rf $(VENV) $(STAMPS)

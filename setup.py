@@ -1,0 +1,33 @@
+"""ament_python package `terrain_mapping`: the mapper, the radar simulator and the scan controller."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "terrain_mapping"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["terrain_mapping", "terrain_mapping.*", "radar_sim", "radar_sim.*",
+                                    "scan_controller", "scan_controller.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="terrain_mapping maintainers",
+    maintainer_email="maintainers@terrain-mapping.invalid",
+    description="Real-time airborne terrain mapping with a responsibility-based GMM (ROS 2 Jazzy).",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "radar_sim = radar_sim.node:main",
+            "terrain_mapper = terrain_mapping.mapper_node:main",
+            "scan_controller = scan_controller.node:main",
+            "terrain-mapping = terrain_mapping.cli:main",
+        ],
+    },
+)

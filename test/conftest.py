@@ -1,0 +1,14 @@
+"""Test-wide isolation: DDS discovery on loopback only, a ROS domain of this run's own.
+
+Set before anything imports rclpy, so every Context created by the tests (and every child process
+they start) inherits it. A per-run domain id keeps parallel runs on one machine from seeing each other.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+if "TERRAIN_MAPPING_TEST_DOMAIN" not in os.environ:
+    os.environ["TERRAIN_MAPPING_TEST_DOMAIN"] = str(1 + os.getpid() % 100)
+os.environ["ROS_DOMAIN_ID"] = os.environ["TERRAIN_MAPPING_TEST_DOMAIN"]

@@ -1,0 +1,36 @@
+"""Helpers for in-process ROS tests: a private Context, a SingleThreadedExecutor, polling with deadlines."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+
+@contextmanager
+def private_ros() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
+    """A fresh rclpy Context and executor, shut down however the test ends."""
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor
+    finally:
+        executor.shutdown()
+        for node in list(executor.get_nodes()):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float = 10.0) -> bool:
+    """Spin ``executor`` until ``done()`` is true or the deadline passes; returns ``done()``."""
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return True
