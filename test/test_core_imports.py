@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("terrain_mapping", "radar_sim", "scan_controller")
 # Modules allowed to use rclpy: the nodes and the application layer that runs them.
-ROS_MODULES = {"node", "mapper_node", "graph", "recorder", "player", "ros_params", "cli", "app"}
+ROS_MODULES = {"node", "mapper_node", "graph", "recorder", "player", "ros_params", "ros_main", "cli"}
 
 
 def core_modules() -> list[str]:

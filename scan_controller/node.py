@@ -1,0 +1,76 @@
+"""ROS node ``scan_controller``: mapper stats in, azimuth commands out.
+
+Subscribes ``/terrain/stats`` (MapperStats) and publishes ``/scan_controller/command`` (AzimuthCommand)
+for every stats message: the limit the radar uses from the next scan on, and the rule that fired.
+All thresholds are ROS parameters (declared with descriptors from :class:`ControllerConfig`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+from rclpy.node import Node
+from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
+
+from scan_controller.policy import ControllerConfig, make_policy
+from scan_controller.stats_input import controller_input
+from terrain_mapping.errors import TerrainMappingError
+from terrain_mapping.recorder import qos_for_topic
+from terrain_mapping.ros_main import spin_node
+from terrain_mapping.ros_params import declare_config
+
+__all__ = ["ScanControllerNode", "main"]
+
+STATS_TOPIC = "/terrain/stats"
+COMMAND_TOPIC = "/scan_controller/command"
+
+
+class ScanControllerNode(Node):
+    """Thin adapter around :func:`scan_controller.policy.make_policy`.
+
+    Parameters
+    ----------
+    config : ControllerConfig, optional
+        Injected by tests and the graph runner; its values become the parameters' defaults, so
+        ``--ros-args`` still overrides them.
+    """
+
+    def __init__(self, *, config: ControllerConfig | None = None, **kwargs) -> None:
+        super().__init__("scan_controller", **kwargs)
+        overrides = dataclasses.asdict(config) if config is not None else None
+        self.config = declare_config(self, ControllerConfig, overrides=overrides)
+        self.policy = make_policy(self.config)
+        self.commands_sent = 0
+        self._pub = self.create_publisher(AzimuthCommand, COMMAND_TOPIC, qos_for_topic(COMMAND_TOPIC))
+        self.create_subscription(MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC))
+
+    def _on_stats(self, stats: MapperStats) -> None:
+        try:
+            decision = self.policy.step(
+                controller_input(
+                    stats.scan_id,
+                    stats.points_filtered,
+                    stats.gamma_max_mean,
+                    stats.cells_updated,
+                    stats.method,
+                )
+            )
+        except TerrainMappingError as exc:
+            self.get_logger().warning(f"skipping stats of scan {stats.scan_id}: {exc}")
+            return
+        cmd = AzimuthCommand()
+        cmd.header = stats.header
+        cmd.applies_from_scan = int(decision.applies_from_scan)
+        cmd.azimuth_limit_deg = float(decision.limit_deg)
+        cmd.rule = str(decision.rule)
+        self._pub.publish(cmd)
+        self.commands_sent += 1
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(lambda: ScanControllerNode(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,61 @@
+"""The rosbags typestore for this project's bags: ROS 2 Jazzy types plus ``terrain_mapping_msgs``.
+
+The message definitions are read from the installed ``share/terrain_mapping_msgs/msg`` (next to the
+colcon-built Python package) or, in a source checkout, from ``msg_defs/msg``. ROS-free: rosbags only.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from terrain_mapping.errors import BagError
+
+__all__ = ["PROJECT_MSG_PACKAGE", "TOPIC_TYPES", "msg_definition_dir", "project_typestore"]
+
+PROJECT_MSG_PACKAGE = "terrain_mapping_msgs"
+
+#: Every topic of DESIGN §3 and its type, as recorded.
+TOPIC_TYPES: dict[str, str] = {
+    "/radar/scan": "terrain_mapping_msgs/msg/RadarScan",
+    "/radar/points": "sensor_msgs/msg/PointCloud2",
+    "/terrain/stats": "terrain_mapping_msgs/msg/MapperStats",
+    "/terrain/grid_updates": "terrain_mapping_msgs/msg/GridUpdate",
+    "/terrain/elevation": "terrain_mapping_msgs/msg/ElevationGrid",
+    "/scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+
+
+def msg_definition_dir() -> Path:
+    """The directory holding the project's ``.msg`` files."""
+    candidates = []
+    try:
+        import terrain_mapping_msgs  # the colcon-built package: install/<pkg>/lib/python3.11/site-packages
+
+        prefix = Path(terrain_mapping_msgs.__file__).resolve().parents[4]
+        candidates.append(prefix / "share" / PROJECT_MSG_PACKAGE / "msg")
+    except ImportError:
+        pass
+    candidates.append(Path(__file__).resolve().parent.parent / "msg_defs" / "msg")
+    for path in candidates:
+        if (path / "RadarScan.msg").is_file():
+            return path
+    raise BagError(
+        f"cannot find the {PROJECT_MSG_PACKAGE} .msg files (looked in {', '.join(map(str, candidates))}); "
+        "run `make build`"
+    )
+
+
+@functools.lru_cache(maxsize=1)
+def project_typestore() -> Typestore:
+    """A Jazzy typestore with every ``terrain_mapping_msgs`` message registered."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted(msg_definition_dir().glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(), f"{PROJECT_MSG_PACKAGE}/msg/{path.stem}"))
+    store.register(types)
+    return store
