@@ -1,0 +1,28 @@
+"""The terrain-radar simulator's ROS-free core: truth and changes, flight, radar model.
+
+``radar_sim.node`` (the only module importing rclpy) is deliberately not imported here.
+"""
+
+from radar_sim.flight import Flight, FlightConfig
+from radar_sim.radar import POINT_DTYPE, RadarConfig, RadarModel, RadarScanData, cast_rays, look_azimuth_deg
+from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain, parse_changes, parse_flight
+from radar_sim.truth import Block, Mound, TerrainChange, TruthSurface
+
+__all__ = [
+    "POINT_DTYPE",
+    "Block",
+    "Flight",
+    "FlightConfig",
+    "Mound",
+    "RadarConfig",
+    "RadarModel",
+    "RadarScanData",
+    "ScenarioTerrain",
+    "TerrainChange",
+    "TruthSurface",
+    "build_scenario_terrain",
+    "cast_rays",
+    "look_azimuth_deg",
+    "parse_changes",
+    "parse_flight",
+]

@@ -1,0 +1,405 @@
+"""The radar model: a fan of beams cast against the truth surface, with the paper's error model.
+
+Geometry (map frame, flat earth): a scan casts ``n_depression x n_azimuth_beams`` straight beams from the
+platform. Depression angles δ (below the horizontal) are spaced evenly from ``depression_min_deg`` to
+``depression_max_deg``; the azimuth sub-beams are the centres of ``n_azimuth_beams`` equal slices of
+``beam_width_deg`` around the scan's look azimuth. The look azimuth of scan ``k`` follows the pattern
+``k % 4`` → 0, −θ, 0, +θ (degrees relative to the flight track, negative = left) with θ the commanded
+limit clipped to ``[0, max_limit_deg]``.
+
+Each beam stops at its **first** crossing of the truth raster (:class:`~radar_sim.truth.TruthSurface`),
+so terrain shadows what lies behind it and a shadowed beam returns nothing, nor does a beam that reaches
+``range_max_m`` or leaves the raster. The crossing is exact: the raster is bilinear in each cell, so along
+a straight beam the height difference is a quadratic whose first root is solved in closed form. Beams walk
+8x8-cell blocks first and skip every block whose highest node lies below the beam (a 2-D DDA at both
+levels), which keeps a 480-beam scan at about a millisecond (numba).
+
+Errors, from the true slant range R and the beam's depression δ:
+``σ_h = sqrt((σ_R cos δ)² + (R σ_az)²)`` and ``σ_v = sqrt((σ_R sin δ)² + (R σ_el cos δ)²)`` (≈19 m and
+≈17 m at 5 km; σ_v from ≈5 m at 1.5 km to ≈70 m at 20 km). With ``uncertainty`` on, R, the azimuth and
+the elevation of each hit are perturbed by normal errors of σ_R, σ_az, σ_el; with it off the exact hit
+points are returned; σ is reported in both cases. The generator of scan ``k`` is
+``numpy.random.default_rng([seed, k])`` and draws three normals for every beam (hit or not), so a scan
+depends only on the seed, its id and the commanded limit.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from radar_sim.flight import Flight
+from radar_sim.truth import BLOCK_CELLS, TruthSurface
+from terrain_mapping.config import param, validate
+from terrain_mapping.errors import ConfigError
+
+__all__ = ["POINT_DTYPE", "RadarConfig", "RadarScanData", "RadarModel", "cast_rays", "look_azimuth_deg"]
+
+logger = logging.getLogger(__name__)
+
+#: The points of a scan: map-frame metres (z = MSL) and 1-σ errors in metres.
+POINT_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("sigma_h", "<f4"), ("sigma_v", "<f4")])
+
+
+@dataclass(frozen=True)
+class RadarConfig:
+    """Parameters of the simulated radar (defaults: DESIGN §6 and the paper's Table 2)."""
+
+    n_depression: int = param(96, "number of depression angles per scan", low=1, high=2000)
+    depression_min_deg: float = param(1.0, "shallowest depression angle, degrees", low=0.01, high=89.0)
+    depression_max_deg: float = param(25.0, "steepest depression angle, degrees", low=0.01, high=89.9)
+    n_azimuth_beams: int = param(5, "azimuth sub-beams across the beam width", low=1, high=200)
+    beam_width_deg: float = param(2.0, "azimuth width covered by the sub-beams, degrees", low=0.0, high=60.0)
+    range_max_m: float = param(20000.0, "maximum slant range, metres", low=100.0, high=100000.0)
+    sigma_range_m: float = param(7.5, "1-σ range error σ_R, metres", low=0.0, high=1000.0)
+    sigma_az_deg: float = param(0.2, "1-σ azimuth error σ_az, degrees", low=0.0, high=10.0)
+    sigma_el_deg: float = param(0.2, "1-σ elevation error σ_el, degrees", low=0.0, high=10.0)
+    uncertainty: bool = param(True, "perturb the points by the errors (false: exact hit points)")
+    scan_period_s: float = param(
+        0.25, "time between scans, seconds (4 Hz)", low=0.0, high=60.0, low_exclusive=True
+    )
+    initial_limit_deg: float = param(1.0, "azimuth limit θ before any command, degrees", low=0.0, high=90.0)
+    max_limit_deg: float = param(4.0, "largest azimuth limit θ, degrees", low=0.0, high=90.0)
+    seed: int = param(0, "seed of the measurement errors", low=0, high=2**32 - 1)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.depression_min_deg > self.depression_max_deg:
+            raise ConfigError(
+                f"RadarConfig.depression_min_deg = {self.depression_min_deg} exceeds "
+                f"depression_max_deg = {self.depression_max_deg}; swap them"
+            )
+        if self.initial_limit_deg > self.max_limit_deg:
+            raise ConfigError(
+                f"RadarConfig.initial_limit_deg = {self.initial_limit_deg} exceeds "
+                f"max_limit_deg = {self.max_limit_deg}"
+            )
+
+
+@dataclass(frozen=True)
+class RadarScanData:
+    """One scan: when, where from, where it looked, and its points (see :data:`POINT_DTYPE`).
+
+    ``look_azimuth_deg`` and ``azimuth_limit_deg`` are relative to the heading (negative = left);
+    ``platform_xyz`` is map-frame metres (z = MSL); ``platform_lat/lon`` degrees, ``platform_alt`` MSL metres;
+    ``heading_deg`` compass degrees.
+    """
+
+    scan_id: int
+    stamp_s: float
+    azimuth_limit_deg: float
+    look_azimuth_deg: float
+    pattern_step: int
+    platform_xyz: tuple[float, float, float]
+    platform_lat: float
+    platform_lon: float
+    platform_alt: float
+    heading_deg: float
+    points: NDArray[np.void]
+    n_beams: int
+
+
+def look_azimuth_deg(scan_id: int, limit_deg: float) -> tuple[int, float]:
+    """(pattern step, look azimuth in degrees) of scan ``scan_id``: 0, −θ, 0, +θ."""
+    step = int(scan_id) % 4
+    return step, (0.0, -limit_deg, 0.0, limit_deg)[step]
+
+
+# ------------------------------------------------------------------------------------------ ray casting
+@numba.njit(cache=True, inline="always")
+def _dda_start(o, d, t, x0, size, n):  # pragma: no cover - compiled
+    # cell index along one axis at time t, the time of the next boundary and the boundary spacing in t
+    te = o + d * t
+    j = math.floor((te - x0) / size)
+    j = min(max(j, 0), n - 1)
+    if d > 0:
+        return j, 1, (x0 + (j + 1) * size - o) / d, size / d
+    if d < 0:
+        return j, -1, (x0 + j * size - o) / d, -size / d
+    return j, 0, np.inf, np.inf
+
+
+@numba.njit(cache=True)
+def _cell_roots(c0, c1, c2, length):  # pragma: no cover - compiled
+    # roots of c2 τ² + c1 τ + c0 in (0, length], ascending; (n, r1, r2)
+    r1 = np.inf
+    r2 = np.inf
+    if abs(c2) * length * length <= 1e-12 * (abs(c1) * length + abs(c0) + 1e-300):
+        if c1 != 0.0:
+            r1 = -c0 / c1
+    else:
+        disc = c1 * c1 - 4.0 * c2 * c0
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            q = -0.5 * (c1 + sq) if c1 >= 0 else -0.5 * (c1 - sq)
+            a = q / c2
+            b = c0 / q if q != 0.0 else np.inf
+            r1, r2 = min(a, b), max(a, b)
+    if not (r1 > 0.0 and r1 <= length):
+        r1, r2 = r2, np.inf
+    if not (r1 > 0.0 and r1 <= length):
+        return 0, np.inf, np.inf
+    if r2 > 0.0 and r2 <= length:
+        return 2, r1, r2
+    return 1, r1, np.inf
+
+
+@numba.njit(cache=True)
+def _march_cells(z, x0, y0, h, ox, oy, oz, dx, dy, dz, ta, tb, state):  # pragma: no cover - compiled
+    """Walk the raster cells between beam times ta and tb. Returns (hit time or -1, state).
+
+    state: 1 = beam above the surface, 0 = below, -1 = unknown (after a void).
+    """
+    ny, nx = z.shape
+    tp = ta + min(1e-6, 0.5 * (tb - ta))
+    j, sj, tnx, tdx = _dda_start(ox, dx, tp, x0, h, nx - 1)
+    i, si, tny, tdy = _dda_start(oy, dy, tp, y0, h, ny - 1)
+    t_in = ta
+    while t_in < tb:
+        t_out = min(tnx, tny, tb)
+        z00 = z[i, j]
+        z10 = z[i, j + 1]
+        z01 = z[i + 1, j]
+        z11 = z[i + 1, j + 1]
+        if np.isnan(z00) or np.isnan(z10) or np.isnan(z01) or np.isnan(z11):
+            state = -1
+        else:
+            zlow = min(oz + dz * t_in, oz + dz * t_out)
+            if zlow > max(max(z00, z10), max(z01, z11)):
+                state = 1
+            else:
+                u0 = (ox + dx * t_in - (x0 + j * h)) / h
+                v0 = (oy + dy * t_in - (y0 + i * h)) / h
+                au = dx / h
+                av = dy / h
+                a = z10 - z00
+                b = z01 - z00
+                c = z00 - z10 - z01 + z11
+                c0 = oz + dz * t_in - (z00 + a * u0 + b * v0 + c * u0 * v0)
+                c1 = dz - (a * au + b * av + c * (u0 * av + v0 * au))
+                c2 = -c * au * av
+                if state == 1 and c0 <= 0.0:
+                    return t_in, 1
+                above = c0 > 0.0
+                length = t_out - t_in
+                n, r1, r2 = _cell_roots(c0, c1, c2, length)
+                for m in range(n):
+                    r = r1 if m == 0 else r2
+                    slope = 2.0 * c2 * r + c1
+                    if slope == 0.0:
+                        continue  # tangent: no sign change
+                    if above and slope < 0.0:
+                        return t_in + r, 1
+                    above = slope > 0.0
+                state = 1 if above else 0
+        if t_out >= tb:
+            break
+        if tnx < tny:
+            j += sj
+            t_in = tnx
+            tnx += tdx
+        else:
+            i += si
+            t_in = tny
+            tny += tdy
+        if j < 0 or j >= nx - 1 or i < 0 or i >= ny - 1:
+            break
+    return -1.0, state
+
+
+@numba.njit(cache=True)
+def _cast_kernel(z, bmax, x0, y0, h, nb, zmin, zmax, ox, oy, oz, dirs, tmax, out):  # pragma: no cover
+    ny, nx = z.shape
+    nby, nbx = bmax.shape
+    xmax = x0 + (nx - 1) * h
+    ymax = y0 + (ny - 1) * h
+    bh = nb * h
+    for k in range(dirs.shape[0]):
+        out[k] = np.nan
+        dx, dy, dz = dirs[k, 0], dirs[k, 1], dirs[k, 2]
+        t0, t1 = 0.0, tmax
+        ok = True
+        for o, d, lo, hi in ((ox, dx, x0, xmax), (oy, dy, y0, ymax)):
+            if d == 0.0:
+                if o < lo or o > hi:
+                    ok = False
+            else:
+                ta = (lo - o) / d
+                tb = (hi - o) / d
+                t0 = max(t0, min(ta, tb))
+                t1 = min(t1, max(ta, tb))
+        if not ok:
+            continue
+        if dz < 0.0:
+            # the beam cannot meet the terrain above its highest node, and has met it below its lowest
+            # (a metre of margin so a beam starts strictly above a surface that touches zmax)
+            t0 = max(t0, (oz - zmax - 1.0) / -dz)
+            t1 = min(t1, (oz - zmin) / -dz + h)
+        if not t0 < t1:
+            continue
+        tp = t0 + min(1e-6, 0.5 * (t1 - t0))
+        bj, sj, tnx, tdx = _dda_start(ox, dx, tp, x0, bh, nbx)
+        bi, si, tny, tdy = _dda_start(oy, dy, tp, y0, bh, nby)
+        state = 1 if oz + dz * t0 > zmax else -1
+        t_in = t0
+        while t_in < t1:
+            t_out = min(tnx, tny, t1)
+            zlow = min(oz + dz * t_in, oz + dz * t_out)
+            top = bmax[bi, bj]
+            if not np.isnan(top) and zlow > top:
+                state = 1
+            else:
+                hit, state = _march_cells(z, x0, y0, h, ox, oy, oz, dx, dy, dz, t_in, t_out, state)
+                if hit >= 0.0:
+                    out[k] = hit
+                    break
+            if t_out >= t1:
+                break
+            if tnx < tny:
+                bj += sj
+                t_in = tnx
+                tnx += tdx
+            else:
+                bi += si
+                t_in = tny
+                tny += tdy
+            if bj < 0 or bj >= nbx or bi < 0 or bi >= nby:
+                break
+
+
+def cast_rays(
+    truth: TruthSurface, origin: NDArray[np.float64], directions: NDArray[np.float64], range_max_m: float
+) -> NDArray[np.float64]:
+    """Slant range of each beam's first crossing of the truth raster.
+
+    Parameters
+    ----------
+    origin : shape (3,), map-frame metres (z = MSL).
+    directions : shape (n, 3), unit vectors in the map frame (x east, y north, z up).
+    range_max_m : beams stop here.
+
+    Returns
+    -------
+    ndarray of float64, shape (n,): metres along the beam, NaN where the beam hits nothing (shadowed
+    beams cannot exist: the first crossing is the hit; NaN means it went past the range or off the
+    raster, or only crossed voids).
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+    out = np.empty(d.shape[0], dtype=np.float64)
+    if not np.isfinite(truth.z_max):
+        out[:] = np.nan
+        return out
+    _cast_kernel(
+        truth.raster,
+        truth.block_max,
+        truth.x0,
+        truth.y0,
+        truth.spacing_m,
+        BLOCK_CELLS,
+        truth.z_min,
+        truth.z_max,
+        float(o[0]),
+        float(o[1]),
+        float(o[2]),
+        d,
+        float(range_max_m),
+        out,
+    )
+    return out
+
+
+# ------------------------------------------------------------------------------------------ the model
+class RadarModel:
+    """Scans of a radar flying ``flight`` over ``truth``; see the module docstring.
+
+    Parameters
+    ----------
+    truth : TruthSurface (must share the flight's map frame).
+    flight : Flight
+    config : RadarConfig
+    """
+
+    def __init__(self, truth: TruthSurface, flight: Flight, config: RadarConfig | None = None) -> None:
+        self.truth = truth
+        self.flight = flight
+        self.config = config or RadarConfig()
+        if flight is None:
+            raise ConfigError("the radar needs a flight; give the scenario a `flight:` section")
+        if truth.frame is not None and truth.frame != flight.frame:
+            raise ConfigError(
+                f"the truth surface is in {truth.frame} but the flight in {flight.frame}; "
+                "build both in the post grid's frame"
+            )
+        c = self.config
+        self._dep = np.radians(np.linspace(c.depression_min_deg, c.depression_max_deg, c.n_depression))
+        n = c.n_azimuth_beams
+        self._az_off = np.radians(((np.arange(n) + 0.5) / n - 0.5) * c.beam_width_deg)
+        self.n_beams = c.n_depression * n
+
+    def beam_angles(self, look_deg: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(map-frame bearing, depression) of every beam for a look azimuth, radians, shape (n_beams,)."""
+        bearing = math.radians(self.flight.track_deg + look_deg) + self._az_off
+        dep, az = np.meshgrid(self._dep, bearing, indexing="ij")
+        return az.ravel(), dep.ravel()
+
+    def scan(self, scan_id: int, azimuth_limit_deg: float | None = None) -> RadarScanData:
+        """Scan ``scan_id`` (taken at ``scan_id * scan_period_s``) with the commanded limit θ (degrees).
+
+        Raises
+        ------
+        ConfigError
+            ``scan_id`` negative or the limit not a finite number.
+        """
+        c = self.config
+        if isinstance(scan_id, bool) or not isinstance(scan_id, (int, np.integer)) or scan_id < 0:
+            raise ConfigError(f"scan_id = {scan_id!r} must be a whole number >= 0")
+        limit = c.initial_limit_deg if azimuth_limit_deg is None else azimuth_limit_deg
+        if not isinstance(limit, (int, float, np.floating)) or not math.isfinite(limit):
+            raise ConfigError(f"azimuth_limit_deg = {azimuth_limit_deg!r} must be a finite number of degrees")
+        theta = float(min(max(float(limit), 0.0), c.max_limit_deg))
+        step, look = look_azimuth_deg(int(scan_id), theta)
+        stamp = int(scan_id) * c.scan_period_s
+        pos = self.flight.position(stamp)
+        az, dep = self.beam_angles(look)
+        cos_dep = np.cos(dep)
+        dirs = np.stack([cos_dep * np.sin(az), cos_dep * np.cos(az), -np.sin(dep)], axis=1)
+        rng_t = cast_rays(self.truth, pos, dirs, c.range_max_m)
+        noise = np.random.default_rng([c.seed, int(scan_id)]).standard_normal((self.n_beams, 3))
+        hit = np.isfinite(rng_t)
+        r, a, e = rng_t[hit], az[hit], dep[hit]
+        s_r, s_az, s_el = c.sigma_range_m, math.radians(c.sigma_az_deg), math.radians(c.sigma_el_deg)
+        sigma_h = np.sqrt((s_r * np.cos(e)) ** 2 + (r * s_az) ** 2)
+        sigma_v = np.sqrt((s_r * np.sin(e)) ** 2 + (r * s_el * np.cos(e)) ** 2)
+        if c.uncertainty:
+            nz = noise[hit]
+            r = r + s_r * nz[:, 0]
+            a = a + s_az * nz[:, 1]
+            e = e + s_el * nz[:, 2]
+        pts = np.empty(r.size, dtype=POINT_DTYPE)
+        ce = np.cos(e)
+        pts["x"] = pos[0] + r * ce * np.sin(a)
+        pts["y"] = pos[1] + r * ce * np.cos(a)
+        pts["z"] = pos[2] - r * np.sin(e)
+        pts["sigma_h"] = sigma_h
+        pts["sigma_v"] = sigma_v
+        lat, lon, alt = self.flight.geodetic(stamp)
+        return RadarScanData(
+            scan_id=int(scan_id),
+            stamp_s=float(stamp),
+            azimuth_limit_deg=theta,
+            look_azimuth_deg=float(look),
+            pattern_step=step,
+            platform_xyz=(float(pos[0]), float(pos[1]), float(pos[2])),
+            platform_lat=lat,
+            platform_lon=lon,
+            platform_alt=alt,
+            heading_deg=self.flight.heading_deg(stamp),
+            points=pts,
+            n_beams=self.n_beams,
+        )
