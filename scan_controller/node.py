@@ -43,17 +43,20 @@ class ScanControllerNode(Node):
         self.policy = make_policy(self.config)
         self.commands_sent = 0
         self._pub = self.create_publisher(AzimuthCommand, COMMAND_TOPIC, qos_for_topic(COMMAND_TOPIC))
-        self.create_subscription(MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC))
+        self.create_subscription(
+            MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC, role="subscriber")
+        )
 
     def _on_stats(self, stats: MapperStats) -> None:
         try:
             decision = self.policy.step(
                 controller_input(
                     stats.scan_id,
-                    stats.points_filtered,
-                    stats.gamma_max_mean,
-                    stats.cells_updated,
-                    stats.method,
+                    method=stats.method,
+                    points_filtered=stats.points_filtered,
+                    k_final=stats.k_final,
+                    gamma_max_mean=stats.gamma_max_mean,
+                    cells_updated=stats.cells_updated,
                 )
             )
         except TerrainMappingError as exc:

@@ -7,14 +7,23 @@ colcon-built Python package) or, in a source checkout, from ``msg_defs/msg``. RO
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from terrain_mapping.errors import BagError
 
-__all__ = ["PROJECT_MSG_PACKAGE", "TOPIC_TYPES", "msg_definition_dir", "project_typestore"]
+__all__ = [
+    "PROJECT_MSG_PACKAGE",
+    "TOPIC_TYPES",
+    "iter_raw_messages",
+    "msg_definition_dir",
+    "open_bag",
+    "project_typestore",
+]
 
 PROJECT_MSG_PACKAGE = "terrain_mapping_msgs"
 
@@ -59,3 +68,32 @@ def project_typestore() -> Typestore:
         types.update(get_types_from_msg(path.read_text(), f"{PROJECT_MSG_PACKAGE}/msg/{path.stem}"))
     store.register(types)
     return store
+
+
+def open_bag(path: str | Path) -> AnyReader:
+    """Open a rosbag2 directory or an ``.mcap`` file for reading, with the project's types known.
+
+    Raises
+    ------
+    BagError
+        The path does not exist or is not a readable bag.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"bag {path} does not exist")
+    try:
+        reader = AnyReader([path], default_typestore=project_typestore())
+        reader.open()
+    except Exception as exc:  # rosbags raises several types (ReaderError, FileNotFoundError, ...)
+        raise BagError(f"cannot open bag {path}: {exc}") from exc
+    return reader
+
+
+def iter_raw_messages(
+    reader: AnyReader, topics: Iterable[str] | None = None
+) -> Iterator[tuple[str, str, int, bytes]]:
+    """Yield ``(topic, msgtype, timestamp_ns, raw_cdr)`` in log-time order."""
+    wanted = set(topics) if topics is not None else None
+    conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+    for conn, timestamp, raw in reader.messages(connections=conns):
+        yield conn.topic, conn.msgtype, timestamp, raw

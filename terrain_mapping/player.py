@@ -10,48 +10,18 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from rclpy.node import Node
-from rosbags.highlevel import AnyReader
 
-from terrain_mapping.bag_types import project_typestore
+from terrain_mapping.bag_types import iter_raw_messages, open_bag
 from terrain_mapping.errors import BagError
 from terrain_mapping.recorder import import_message_class, qos_for_topic
 
-__all__ = ["BagPlayer", "open_bag", "iter_raw_messages"]
+__all__ = ["BagPlayer"]
 
 log = logging.getLogger(__name__)
-
-
-def open_bag(path: str | Path) -> AnyReader:
-    """Open a rosbag2 directory or an ``.mcap`` file for reading, with the project's types known.
-
-    Raises
-    ------
-    BagError
-        The path does not exist or is not a readable bag.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise BagError(f"bag {path} does not exist")
-    try:
-        reader = AnyReader([path], default_typestore=project_typestore())
-        reader.open()
-    except Exception as exc:  # rosbags raises several types (ReaderError, FileNotFoundError, ...)
-        raise BagError(f"cannot open bag {path}: {exc}") from exc
-    return reader
-
-
-def iter_raw_messages(
-    reader: AnyReader, topics: Iterable[str] | None = None
-) -> Iterator[tuple[str, str, int, bytes]]:
-    """Yield ``(topic, msgtype, timestamp_ns, raw_cdr)`` in log-time order."""
-    wanted = set(topics) if topics is not None else None
-    conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-    for conn, timestamp, raw in reader.messages(connections=conns):
-        yield conn.topic, conn.msgtype, timestamp, raw
 
 
 class BagPlayer:

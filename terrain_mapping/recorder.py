@@ -29,17 +29,28 @@ __all__ = ["BagRecorder", "RecorderNode", "import_message_class", "qos_for_topic
 
 log = logging.getLogger(__name__)
 
-#: Topics published with transient-local durability (late joiners get the last message).
+#: The latched map: one message of history, delivered to late joiners (DESIGN §3).
 LATCHED_TOPICS = frozenset({"/terrain/elevation"})
+#: History a publisher keeps for late-joining recorders (a few minutes of scans at 4 Hz).
+HISTORY_DEPTH = 1000
 
 
-def qos_for_topic(topic: str, depth: int = 1000) -> QoSProfile:
-    """The QoS the project uses on ``topic``: reliable, deep keep-last; latched where DESIGN §3 says."""
+def qos_for_topic(topic: str, *, role: str = "publisher", depth: int | None = None) -> QoSProfile:
+    """The QoS of ``topic`` for a ``publisher``, a node's ``subscriber`` or the ``recorder``.
+
+    Everything is reliable. Publishers are transient-local with a deep history, so a recorder matched a
+    moment late still receives every message; a recorder asks for that history, nodes do not (a scan
+    must not be processed twice). ``/terrain/elevation`` keeps one message: it is the latched map.
+    """
+    if role not in ("publisher", "subscriber", "recorder"):
+        raise ValueError(f"role must be publisher, subscriber or recorder; got {role!r}")
+    latched = topic in LATCHED_TOPICS
+    transient = role != "subscriber" or latched
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
+        depth=depth if depth is not None else (1 if latched else HISTORY_DEPTH),
         reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if topic in LATCHED_TOPICS else DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
     )
 
 
@@ -97,7 +108,7 @@ class BagRecorder:
                     import_message_class(msgtype),
                     topic,
                     lambda data, t=topic: self._on_message(t, data),
-                    qos_for_topic(topic),
+                    qos_for_topic(topic, role="recorder"),
                     raw=True,
                 )
             )
@@ -123,8 +134,8 @@ class BagRecorder:
             if self._closed:
                 return
             self._closed = True
-            for sub in self._subscriptions:
-                self._node.destroy_subscription(sub)
+            # Subscriptions are left to the node's teardown: after Ctrl-C the context may already be
+            # shut down, and the bag must be closed whatever state ROS is in.
             self._writer.close()
         log.info("bag closed: %s (%s messages)", self.bag_dir, sum(self.counts.values()))
 

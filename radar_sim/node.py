@@ -1,0 +1,206 @@
+"""ROS node ``radar_sim``: the simulated phased-array radar, publishing scans over the scenario's terrain.
+
+Publishes ``/radar/scan`` (RadarScan), ``/radar/points`` (the same points as a PointCloud2, for viewers)
+and ``/clock`` (sim time: scan ``k`` at ``k × scan_period_s``); subscribes ``/scan_controller/command``.
+
+Modes (DESIGN §4):
+
+* ``lockstep``: scan ``k + 1`` is published only after the command that follows scan ``k``'s stats has
+  arrived (``applies_from_scan == k + 1``); the run is deterministic and as fast as the graph can go.
+  Before scan 0 the node waits until ``wait_for_subscribers`` readers are matched on ``/radar/scan``.
+  If a command does not come within ``command_timeout_s``, the node logs an error and stops scanning
+  (``failed`` is set) instead of hanging.
+* ``realtime``: a 4 Hz steady-clock timer publishes scan after scan with the latest command it has.
+
+Timers run on the steady clock, never on sim time: this node is the one that drives ``/clock``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
+from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
+
+from radar_sim.radar import RadarConfig, RadarModel, RadarScanData
+from radar_sim.scenario_terrain import build_scenario_terrain
+from terrain_mapping.config import param, validate
+from terrain_mapping.conversions import array_to_pointcloud2
+from terrain_mapping.errors import ScenarioError
+from terrain_mapping.recorder import qos_for_topic
+from terrain_mapping.ros_main import spin_node
+from terrain_mapping.ros_params import declare_config
+
+__all__ = ["RadarSimNode", "SimConfig", "radar_scan_msg", "main"]
+
+SCAN_TOPIC = "/radar/scan"
+POINTS_TOPIC = "/radar/points"
+COMMAND_TOPIC = "/scan_controller/command"
+CLOCK_TOPIC = "/clock"
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the node runs the radar (its ROS parameters besides ``radar.*``)."""
+
+    scenario_file: str = param("", "scenario YAML whose terrain: and flight: sections define the world")
+    mode: str = param(
+        "lockstep",
+        "lockstep (wait for each command) or realtime (4 Hz wall clock)",
+        choices=("lockstep", "realtime"),
+    )
+    scans: int = param(100, "scans to publish; 0 = until stopped", low=0, high=10_000_000)
+    wait_for_subscribers: int = param(
+        1, "lockstep: readers of /radar/scan to wait for before scan 0", low=0, high=100
+    )
+    command_timeout_s: float = param(
+        30.0,
+        "lockstep: give up when a command takes longer than this, s",
+        low=0.0,
+        high=3600.0,
+        low_exclusive=True,
+    )
+    frame_id: str = param("map", "frame of the published points (REP-103 ENU map frame)")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def radar_scan_msg(scan: RadarScanData, frame_id: str = "map") -> RadarScan:
+    """Build the RadarScan message of one simulated scan (stamp = scan time)."""
+    msg = RadarScan()
+    sec = int(scan.stamp_s)
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = min(round((scan.stamp_s - sec) * 1e9), 999_999_999)
+    msg.header.frame_id = frame_id
+    msg.scan_id = int(scan.scan_id)
+    msg.azimuth_limit_deg = float(scan.azimuth_limit_deg)
+    msg.look_azimuth_deg = float(scan.look_azimuth_deg)
+    msg.pattern_step = int(scan.pattern_step)
+    msg.platform_position.x, msg.platform_position.y, msg.platform_position.z = (
+        float(v) for v in scan.platform_xyz
+    )
+    msg.platform_latitude_deg = float(scan.platform_lat)
+    msg.platform_longitude_deg = float(scan.platform_lon)
+    msg.platform_altitude_m = float(scan.platform_alt)
+    msg.heading_deg = float(scan.heading_deg)
+    msg.points = array_to_pointcloud2(scan.points, header=msg.header)
+    return msg
+
+
+class RadarSimNode(Node):
+    """Thin adapter around :class:`radar_sim.radar.RadarModel`.
+
+    Parameters
+    ----------
+    model : RadarModel, optional
+        Injected by tests and the graph runner; otherwise built from ``scenario_file`` and ``radar.*``.
+    sim_config : SimConfig, optional
+        Injected defaults for the node's own parameters (``--ros-args`` still override them).
+    """
+
+    def __init__(
+        self, *, model: RadarModel | None = None, sim_config: SimConfig | None = None, **kwargs
+    ) -> None:
+        super().__init__("radar_sim", **kwargs)
+        sim_overrides = dataclasses.asdict(sim_config) if sim_config is not None else None
+        self.sim = declare_config(self, SimConfig, prefix="sim.", overrides=sim_overrides)
+        radar_overrides = dataclasses.asdict(model.config) if model is not None else None
+        radar_config = declare_config(self, RadarConfig, prefix="radar.", overrides=radar_overrides)
+        if model is None:
+            model = self._model_from_scenario(radar_config)
+        self.model = model
+        self.limit_deg = float(radar_config.initial_limit_deg)
+        self.next_scan = 0
+        self.done = False
+        self.failed = False
+        self.started = False
+        self._last_published_wall = 0.0
+        self._scan_pub = self.create_publisher(RadarScan, SCAN_TOPIC, qos_for_topic(SCAN_TOPIC))
+        self._points_pub = self.create_publisher(PointCloud2, POINTS_TOPIC, qos_for_topic(POINTS_TOPIC))
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, qos_for_topic(CLOCK_TOPIC))
+        self.create_subscription(
+            AzimuthCommand, COMMAND_TOPIC, self._on_command, qos_for_topic(COMMAND_TOPIC, role="subscriber")
+        )
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.sim.mode == "realtime":
+            self._timer = self.create_timer(
+                self.model.config.scan_period_s, self._realtime_tick, clock=steady
+            )
+        else:
+            self._timer = self.create_timer(0.01, self._lockstep_tick, clock=steady)
+
+    def _model_from_scenario(self, radar_config: RadarConfig) -> RadarModel:
+        if not self.sim.scenario_file:
+            raise ScenarioError(
+                "radar_sim needs the parameter sim.scenario_file (a scenario YAML with "
+                "terrain: and flight:) when no model is injected"
+            )
+        from terrain_mapping.scenario import load_scenario
+
+        scenario = load_scenario(self.sim.scenario_file)
+        world = build_scenario_terrain(scenario.terrain, scenario.flight)
+        return RadarModel(world.truth, world.flight, radar_config)
+
+    # -- publishing -------------------------------------------------------------------------------
+    def _publish_next(self) -> None:
+        scan = self.model.scan(self.next_scan, self.limit_deg)
+        clock = ClockMsg()
+        msg = radar_scan_msg(scan, self.sim.frame_id)
+        clock.clock = msg.header.stamp
+        self._clock_pub.publish(clock)
+        self._scan_pub.publish(msg)
+        self._points_pub.publish(msg.points)
+        self.next_scan += 1
+        self._last_published_wall = time.monotonic()
+        if self.sim.scans and self.next_scan >= self.sim.scans:
+            self.done = True
+
+    def _lockstep_tick(self) -> None:
+        if self.done or self.failed:
+            return
+        if not self.started:
+            if self._scan_pub.get_subscription_count() < self.sim.wait_for_subscribers:
+                return
+            self.started = True
+            self._publish_next()
+            return
+        if time.monotonic() - self._last_published_wall > self.sim.command_timeout_s:
+            self.failed = True
+            self.get_logger().error(
+                f"no command for scan {self.next_scan} within sim.command_timeout_s = "
+                f"{self.sim.command_timeout_s} s; stopping (is scan_controller running?)"
+            )
+
+    def _realtime_tick(self) -> None:
+        if self.done:
+            return
+        self.started = True
+        self._publish_next()
+
+    def _on_command(self, cmd: AzimuthCommand) -> None:
+        limit = float(cmd.azimuth_limit_deg)
+        if not limit == limit or limit < 0:  # NaN or negative: a malformed command
+            self.get_logger().warning(f"ignoring command with azimuth limit {cmd.azimuth_limit_deg}")
+            return
+        if self.sim.mode == "realtime":
+            self.limit_deg = limit
+            return
+        if int(cmd.applies_from_scan) != self.next_scan or self.done or self.failed or not self.started:
+            return  # stale or duplicate: lockstep waits for the command of the scan it is about to take
+        self.limit_deg = limit
+        self._publish_next()
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(lambda: RadarSimNode(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""The ``terrain-mapping`` command (DESIGN §9): demo, run, replay, experiment.
+
+    terrain-mapping demo [--out DIR] [--processes]
+    terrain-mapping run --config SCENARIO.yaml --out DIR [--processes] [--no-ros] [--set KEY=VALUE ...]
+    terrain-mapping replay BAG --out DIR [--config SCENARIO.yaml] [--set KEY=VALUE ...]
+    terrain-mapping experiment NAME --out DIR
+
+``--set section.key=value`` overrides one scenario parameter (YAML syntax for the value), e.g.
+``--set mapper.update_rule=fuse --set radar.uncertainty=false``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from terrain_mapping.errors import TerrainMappingError
+from terrain_mapping.progress import ProgressBar
+
+__all__ = ["main"]
+
+log = logging.getLogger("terrain_mapping.cli")
+
+DEMO_CONFIG = "demo.yaml"
+
+
+def _config_path(name: str) -> Path:
+    from terrain_mapping.scenario import DEFAULT_CONFIG_DIR
+
+    path = Path(name)
+    if path.is_file():
+        return path
+    candidate = DEFAULT_CONFIG_DIR / name
+    return candidate if candidate.is_file() else path
+
+
+def _apply_sets(scenario, sets: list[str]):
+    """Apply ``--set section.key=value`` overrides to a scenario (values parsed as YAML)."""
+    sections: dict[str, Any] = {}
+    top: dict[str, Any] = {}
+    for item in sets:
+        if "=" not in item:
+            raise TerrainMappingError(
+                f"--set {item!r}: expected section.key=value, e.g. mapper.update_rule=fuse"
+            )
+        key, value = item.split("=", 1)
+        parsed = yaml.safe_load(value)
+        if "." in key:
+            section, sub = key.split(".", 1)
+            sections.setdefault(section, {})[sub] = parsed
+        else:
+            top[key] = parsed
+    return scenario.with_overrides(**sections, **top) if sections or top else scenario
+
+
+def _print_summary(metrics: dict[str, Any], out: Path, wall_s: float, sim_s: float, extra: str = "") -> None:
+    from terrain_mapping.report import summary_table
+
+    print()
+    print(summary_table(metrics))
+    print()
+    speed = sim_s / wall_s if wall_s > 0 else float("inf")
+    print(f"simulated flight {sim_s:.1f} s in {wall_s:.1f} s wall time ({speed:.1f}x real time){extra}")
+    print(f"outputs in {out}/:")
+    for name in ("metrics.json", "bag", "figures", "map_before.tif", "map_after.tif", "scenario.yaml"):
+        if (out / name).exists():
+            print(f"  {out / name}")
+
+
+def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> dict[str, Any]:
+    from terrain_mapping.closed_loop import build_world, run_closed_loop
+    from terrain_mapping.run_report import write_run_outputs
+
+    out.mkdir(parents=True, exist_ok=True)
+    print(
+        f"scenario {scenario.name}: {scenario.terrain['source']}, {scenario.scans} scans, "
+        f"method {scenario.mapper.method}/{scenario.mapper.update_rule}, mode {scenario.mode}"
+        f"{', one process per node' if processes else ''}{', no ROS' if no_ros else ''}"
+    )
+    t_world = time.monotonic()
+    world = build_world(scenario)
+    print(f"terrain ready: {world.grid.rows} x {world.grid.cols} posts in {time.monotonic() - t_world:.1f} s")
+    bar = ProgressBar("scans", scenario.scans)
+    t0 = time.monotonic()
+    info: dict[str, Any] = {"layout": "no ROS" if no_ros else ("processes" if processes else "one process")}
+    try:
+        if no_ros:
+            record = run_closed_loop(scenario, world, progress=bar)
+            wall = time.monotonic() - t0
+        else:
+            from terrain_mapping.graph import run_graph
+
+            run = run_graph(scenario, out, processes=processes, world=world, progress=bar)
+            record, wall = run.record, run.wall_s
+            info.update(
+                bag=str(run.bag_dir),
+                message_counts=run.message_counts,
+                interrupted=run.interrupted,
+                scans_dropped=run.scans_dropped,
+            )
+            if run.interrupted:
+                print(
+                    f"\ninterrupted: the bag {run.bag_dir} is closed and holds "
+                    f"{sum(run.message_counts.values())} messages",
+                    file=sys.stderr,
+                )
+    finally:
+        bar.close()
+    info["wall_s"] = wall
+    info["scans_completed"] = len(record.scans)
+    metrics = write_run_outputs(out, scenario, world.terrain, record, extra=info)
+    sim_s = len(record.scans) * scenario.radar.scan_period_s
+    _print_summary(metrics, out, wall, sim_s)
+    return metrics
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from terrain_mapping.scenario import load_scenario
+
+    scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
+    _run(scenario, Path(args.out), processes=args.processes, no_ros=False)
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from terrain_mapping.scenario import load_scenario
+
+    scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
+    _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from terrain_mapping.closed_loop import build_world
+    from terrain_mapping.replay import replay_bag, scenario_from_bag
+    from terrain_mapping.run_report import write_run_outputs
+    from terrain_mapping.scenario import load_scenario
+
+    bag = Path(args.bag)
+    scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
+    scenario = _apply_sets(scenario, args.set)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    world = build_world(scenario)
+    bar = ProgressBar("replayed scans", 1)
+    t0 = time.monotonic()
+    try:
+        record = replay_bag(bag, scenario, world=world, progress=bar)
+    finally:
+        bar.close()
+    wall = time.monotonic() - t0
+    metrics = write_run_outputs(
+        out, scenario, world.terrain, record, extra={"layout": "replay", "bag": str(bag), "wall_s": wall}
+    )
+    _print_summary(
+        metrics, out, wall, len(record.scans) * scenario.radar.scan_period_s, f" (replay of {bag})"
+    )
+    return 0
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    try:
+        from terrain_mapping.experiments import run_experiment
+    except ImportError as exc:
+        raise TerrainMappingError(
+            "the paper's experiments (table5, table6, table7, table9) are not implemented yet; "
+            "see the README's status table"
+        ) from exc
+    run_experiment(args.name, Path(args.out))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="terrain-mapping",
+        description="Real-time airborne terrain mapping with a responsibility-based GMM (Lee & Jung 2025).",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def add_sets(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="SECTION.KEY=VALUE",
+            help="override one scenario parameter, e.g. mapper.update_rule=fuse (repeatable)",
+        )
+
+    p = sub.add_parser(
+        "demo",
+        help="the main job: closed loop on sample:jacksboro with terrain changes, "
+        "100 scans, recorded to a bag, with a report",
+    )
+    p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
+    p.add_argument("--processes", action="store_true", help="run each node in its own OS process")
+    add_sets(p)
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("run", help="run any scenario YAML through the graph and report")
+    p.add_argument("--config", required=True, help="scenario YAML (a path, or a file name in config/)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--processes", action="store_true", help="run each node in its own OS process")
+    p.add_argument("--no-ros", action="store_true", help="run the pure-Python loop of the cores (no bag)")
+    add_sets(p)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("replay", help="feed a bag's /radar/scan through a mapper and controller, and report")
+    p.add_argument("bag", help="rosbag2 directory (or .mcap file with --config)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--config", help="scenario YAML (default: the scenario recorded in the bag)")
+    add_sets(p)
+    p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser("experiment", help="the paper's experiments: table5, table6, table7, table9")
+    p.add_argument("name", choices=("table5", "table6", "table7", "table9"))
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=_cmd_experiment)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="[%(levelname)s] [%(name)s]: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except TerrainMappingError as exc:
+        print(f"terrain-mapping: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("terrain-mapping: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""Replay a recorded bag's ``/radar/scan`` through a mapper and a controller (no ROS needed).
+
+The scans are decoded from the bag exactly as the mapper node decodes them, then fed to a fresh
+:class:`~terrain_mapping.mapper.TerrainMapper` built with any method and parameters; the controller runs
+beside it and its commands are reported, but cannot steer a recorded radar. With the recorded mapper
+parameters the replay reproduces the recorded statistics and updates.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import yaml
+
+from scan_controller.policy import make_policy
+from scan_controller.stats_input import controller_input
+from terrain_mapping.bag_types import open_bag
+from terrain_mapping.closed_loop import World, build_world
+from terrain_mapping.conversions import radar_points_from_cloud
+from terrain_mapping.errors import BagError, TerrainMappingError
+from terrain_mapping.run_record import RunRecord, ScanLog, UpdateBlock, observed_cells, stats_from_core
+from terrain_mapping.scenario import Scenario, scenario_from_mapping
+
+__all__ = ["replay_bag", "scenario_from_bag"]
+
+log = logging.getLogger(__name__)
+
+
+def scenario_from_bag(bag: str | Path) -> Scenario:
+    """The resolved scenario stored in a bag's metadata (``custom_data: scenario``) by the recorder."""
+    reader = open_bag(bag)
+    try:
+        custom = {}
+        for r in getattr(reader, "readers", []):
+            meta = getattr(r, "metadata", None)
+            custom.update(getattr(meta, "custom", None) or {})
+    finally:
+        reader.close()
+    if "scenario" not in custom:
+        raise BagError(f"bag {bag} carries no scenario in its metadata; pass --config SCENARIO.yaml")
+    return scenario_from_mapping(yaml.safe_load(custom["scenario"]), where=f"{bag} (recorded scenario)")
+
+
+def replay_bag(
+    bag: str | Path,
+    scenario: Scenario,
+    *,
+    world: World | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunRecord:
+    """Feed every ``/radar/scan`` of ``bag`` through the mapper and controller of ``scenario``.
+
+    Malformed scans (missing fields, wrong frame) are logged and skipped, as the node does.
+    """
+    world = world or build_world(scenario)
+    policy = make_policy(scenario.controller)
+    record = RunRecord(shape=world.grid.shape)
+    rule = scenario.mapper.update_rule
+    reader = open_bag(bag)
+    try:
+        conns = [c for c in reader.connections if c.topic == "/radar/scan"]
+        if not conns:
+            raise BagError(f"bag {bag} has no /radar/scan topic")
+        total = sum(c.msgcount for c in conns)
+        for i, (conn, _t, raw) in enumerate(reader.messages(connections=conns), start=1):
+            msg = reader.deserialize(raw, conn.msgtype)
+            try:
+                points = radar_points_from_cloud(msg.points)
+                result = world.mapper.process_scan(int(msg.scan_id), points)
+            except TerrainMappingError as exc:
+                log.warning("skipping scan %s: %s", msg.scan_id, exc)
+                continue
+            k = int(msg.scan_id)
+            stats = stats_from_core(result.stats, rule)
+            pos = (
+                float(msg.platform_position.x),
+                float(msg.platform_position.y),
+                float(msg.platform_position.z),
+            )
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            record.scans.append(
+                ScanLog(k, stamp, float(msg.azimuth_limit_deg), float(msg.look_azimuth_deg), pos, stats)
+            )
+            record.add_observed(observed_cells(points, world.grid.cells_of_xy, scenario.mapper.sigma_v_max))
+            u = result.updates
+            if len(u):
+                record.updates.append(UpdateBlock(k, u.rows, u.cols, u.old, u.new, u.gamma))
+            policy.step(
+                controller_input(
+                    k,
+                    method=stats["method"],
+                    points_filtered=stats["points_filtered"],
+                    k_final=stats["k_final"],
+                    gamma_max_mean=stats["gamma_max_mean"],
+                    cells_updated=stats["cells_updated"],
+                )
+            )
+            if progress is not None:
+                progress(i, total)
+    finally:
+        reader.close()
+    return record
