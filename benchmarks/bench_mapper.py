@@ -1,0 +1,137 @@
+"""Mapper benchmarks in one run: per-scan time at 1k/5k/20k window points, and the K sweep vs scikit-learn.
+
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_mapper.py [--scans 60] [--repeats 5]``.
+Threads are pinned to one before numpy is imported (the targets are for one core).
+
+Terrain-like points: a smooth random surface (a sum of random sinusoids, ~100 m relief) on a 10 km x
+3 km strip, sampled by a radar-like fan that advances 62.5 m per scan (250 m/s at 4 Hz) from 1.5 to 5 km
+ahead, with σ_v uniform in [3, 20] m and z noise of that σ. The map is the same surface on 30 m cells.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from terrain_mapping.gmm import fit_gmm_bic  # noqa: E402
+from terrain_mapping.mapper import POINT_FIELDS, MapperConfig, TerrainMapper  # noqa: E402
+
+CELL = 30.0
+LENGTH, WIDTH = 10000.0, 3000.0
+SHAPE = (int(WIDTH / CELL), int(LENGTH / CELL))
+
+
+class Surface:
+    """A smooth random surface z(x, y), metres."""
+
+    def __init__(self, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        self.k = rng.uniform(1.0 / 3000.0, 1.0 / 300.0, (8, 2)) * rng.choice([-1.0, 1.0], (8, 2))
+        self.a = rng.uniform(5.0, 30.0, 8)
+        self.p = rng.uniform(0.0, 2 * np.pi, 8)
+
+    def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        phase = np.outer(x, self.k[:, 0]) + np.outer(y, self.k[:, 1]) + self.p
+        return 700.0 + (self.a * np.sin(phase)).sum(axis=1)
+
+
+def lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rows = np.floor((WIDTH / 2 - y) / CELL)
+    cols = np.floor(x / CELL)
+    inside = (rows >= 0) & (rows < SHAPE[0]) & (cols >= 0) & (cols < SHAPE[1])
+    rows = np.clip(rows, 0, SHAPE[0] - 1).astype(np.int64)
+    return rows, np.clip(cols, 0, SHAPE[1] - 1).astype(np.int64), inside
+
+
+def radar_scan(surf: Surface, k: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    pts = np.zeros(n, dtype=[(f, np.float32) for f in POINT_FIELDS])
+    r = rng.uniform(1500.0, 5000.0, n)
+    az = np.deg2rad(rng.uniform(-5.0, 5.0, n))
+    x = 62.5 * (k % 80) + r * np.cos(az)
+    y = r * np.sin(az)
+    sv = rng.uniform(3.0, 20.0, n)
+    pts["x"], pts["y"], pts["z"] = x, y, surf(x, y) + rng.normal(0.0, 1.0, n) * sv
+    pts["sigma_h"], pts["sigma_v"] = 17.0, sv
+    return pts
+
+
+def mapper_times(window_points: int, scans: int, warm: bool, seed: int = 0) -> tuple[float, float, float]:
+    """(p50, p99, max) per-scan ms once the window is full."""
+    surf = Surface(seed)
+    r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    pre = surf(((c + 0.5) * CELL).ravel(), (WIDTH / 2 - (r + 0.5) * CELL).ravel()).reshape(SHAPE)
+    cfg = MapperConfig(warm_start=warm, max_window_points=max(20000, window_points))
+    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg)
+    rng = np.random.default_rng(seed)
+    per_scan = round(window_points / cfg.window_scans / (14.0 / 17.0))  # ~14/17 pass the σ_v filter
+    times = []
+    for k in range(scans + cfg.window_scans):
+        res = mapper.process_scan(k, radar_scan(surf, k, per_scan, rng))
+        if k >= cfg.window_scans:
+            times.append(res.stats.processing_ms)
+    w = res.stats.points_window
+    t = np.array(times)
+    print(f"  window ~{w:6d} pts  warm={warm!s:5}  p50 {np.percentile(t, 50):7.2f} ms  "
+          f"p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms  (K last {res.stats.k_final})")
+    return float(np.percentile(t, 50)), float(np.percentile(t, 99)), float(t.max())
+
+
+def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool) -> None:
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.mixture import GaussianMixture
+
+    ratios, dbic = [], []
+    for seed in seeds:
+        surf = Surface(seed)
+        rng = np.random.default_rng(seed)
+        scan = radar_scan(surf, 0, n, rng)
+        pts = np.c_[scan["x"], scan["y"], scan["z"]].astype(np.float64)
+        ours_t, sk_t = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            ours = fit_gmm_bic(pts, split_init=split_init)
+            ours_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                sk_bic = min(
+                    GaussianMixture(k, covariance_type="full", tol=1e-4, reg_covar=1e-6, n_init=1,
+                                    max_iter=100, random_state=0).fit(pts).bic(pts) for k in range(2, 6))
+            sk_t.append(time.perf_counter() - t0)
+        ratios.append(statistics.median(sk_t) / statistics.median(ours_t))
+        dbic.append((ours.bic - sk_bic) / abs(sk_bic) * 100.0)
+        print(f"  n={n:6d} split={split_init!s:5} seed={seed}  ours {statistics.median(ours_t) * 1e3:7.2f} ms"
+              f"  sklearn {statistics.median(sk_t) * 1e3:7.2f} ms  ratio {ratios[-1]:5.1f}x  "
+              f"BIC ours-sk {dbic[-1]:+.3f} %")
+    print(f"  n={n:6d} split={split_init!s:5}  median ratio {statistics.median(ratios):.1f}x, "
+          f"median BIC diff {statistics.median(dbic):+.3f} % (negative = ours better), "
+          f"worst {max(dbic):+.3f} %")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scans", type=int, default=60)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    fit_gmm_bic(np.random.default_rng(0).normal(size=(100, 3)))  # compile / load the numba cache
+    print("Per-scan mapper time (method gmm, rule replace, nested on), after the window is full:")
+    for n in (1000, 5000, 20000):
+        for warm in (True, False):
+            mapper_times(n, args.scans, warm)
+    print("K sweep (K = 2..5), cold start, vs sklearn GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1):")
+    for n in (1000, 5000):
+        for split in (True, False):
+            sweep_vs_sklearn(n, range(5), args.repeats, split)
+
+
+if __name__ == "__main__":
+    main()

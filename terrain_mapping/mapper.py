@@ -1,0 +1,279 @@
+"""The per-scan mapper pipeline (ROS-free): filter, window, GMM + nested refinement, cell updates.
+
+Per scan (paper §2.1, DESIGN §7):
+
+1. Pre-processing: drop points with any non-finite field, keep ``0 <= σ_v < sigma_v_max`` (17 m), drop
+   points outside the map (``cell_lookup``'s ``inside`` False).
+2. Window: the filtered (x, y, z) of the last ``window_scans`` scans (12 = 3 s), the current one included.
+   Memory is bounded: a scan contributes at most ``max_window_points // window_scans`` points to the
+   window, a uniform subsample without replacement drawn with ``default_rng([seed, scan_id])`` (input
+   order kept); the current scan's points themselves are all used for γ_max and the updates.
+3. Method ``gmm``: GMMs for K = k_min..k_max on the window by EM, minimum BIC; nested refinement
+   (:mod:`terrain_mapping.nested`) if enabled; γ_max of the CURRENT scan's points under the final model;
+   update rule ``replace`` (paper) or ``fuse`` (ours) with only the current scan's points.
+   With ``warm_start``, each K starts EM from the previous scan's model of that K (the window changes by
+   one scan in twelve, so EM needs few iterations); every ``cold_start_every`` scans (and whenever no
+   previous model exists) the sweep starts cold from k-means, so a poor optimum cannot persist.
+   Methods ``averaging`` and ``kmeans`` are the Table 9 baselines (:mod:`terrain_mapping.baselines`).
+
+Sentinels. A scan without enough window points for a model (fewer than ``max(min_fit_points, k_min)``),
+an empty scan, or a baseline method is a valid scan: its stats hold no NaN. ``k_global = k_final = 0``
+(3 for a fitted k-means) and ``bic_global = bic_final = 0.0`` when no GMM was fitted, and
+``gamma_mean = gamma_min = gamma_max = 0.0`` with ``gamma_valid = False`` when no γ_max was computed.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_mapping.baselines import averaging_update, kmeans_update
+from terrain_mapping.config import param, validate
+from terrain_mapping.elevation_map import ElevationMap, MapUpdates
+from terrain_mapping.errors import ConfigError, ConversionError
+from terrain_mapping.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
+from terrain_mapping.nested import NestedConfig, refine_nested
+
+__all__ = ["MapperConfig", "ScanStats", "ScanResult", "TerrainMapper", "POINT_FIELDS"]
+
+logger = logging.getLogger(__name__)
+
+POINT_FIELDS = ("x", "y", "z", "sigma_h", "sigma_v")
+_N = NestedConfig()
+
+CellLookup = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray, NDArray, NDArray]]
+
+
+@dataclass(frozen=True)
+class MapperConfig:
+    """Every parameter of the mapper core (defaults: the paper's Tables 3–4 and DESIGN §7)."""
+
+    method: str = param("gmm", "mapping method", choices=("gmm", "averaging", "kmeans"))
+    update_rule: str = param("replace", "cell update rule of the gmm method", choices=("replace", "fuse"))
+    sigma_v_max: float = param(17.0, "keep points with sigma_v below this, metres", low=0.0,
+                               low_exclusive=True)
+    window_scans: int = param(12, "scans accumulated in the GMM window", low=1, high=1000)
+    k_min: int = param(2, "fewest GMM components", low=1, high=20)
+    k_max: int = param(5, "most GMM components", low=1, high=20)
+    tol: float = param(1e-4, "EM convergence: change of mean log-likelihood per point", low=0.0,
+                       low_exclusive=True)
+    max_iter: int = param(100, "EM iterations at most", low=1, high=10000)
+    reg_covar: float = param(1e-6, "added to covariance diagonals, m^2", low=0.0, low_exclusive=True)
+    tau_alt: float = param(3.0, "replace: |z - z_cell| must exceed this, metres", low=0.0)
+    tau_gamma: float = param(0.8, "gamma_max must exceed this to update a cell", low=0.0, high=1.0)
+    nested: bool = param(True, "try the nested GMM refinement")
+    nested_sigma_z_min: float = param(_N.sigma_z_min, "nested: component z std above this, metres", low=0.0)
+    nested_rho_min: float = param(_N.rho_min, "nested: z std / z range above this", low=0.0, high=1.0)
+    nested_n_min: int = param(_N.n_min, "nested: more hard-assigned points than this", low=1)
+    nested_sub_min_points: int = param(_N.sub_min_points, "nested: fewest points of a sub-GMM", low=2)
+    nested_bic_improvement: float = param(_N.bic_improvement, "nested: BIC must fall by more than this",
+                                          low=0.0)
+    min_fit_points: int = param(20, "fewest window points a GMM is fitted on", low=1)
+    max_window_points: int = param(20000, "window size bound, points (per scan: this / window_scans)",
+                                   low=1, high=10_000_000)
+    warm_start: bool = param(True, "start EM from the previous scan's models")
+    cold_start_every: int = param(12, "with warm_start, a cold sweep every this many scans (0 = never)",
+                                  low=0)
+    kmeans_k: int = param(3, "k of the K-means baseline", low=1, high=50)
+    prior_sigma_m: float = param(2.0, "fuse: 1-sigma error of the preloaded heights, metres", low=0.0,
+                                 low_exclusive=True)
+    fuse_change_k: float = param(3.0, "fuse: change test threshold in standard deviations", low=0.0,
+                                 low_exclusive=True)
+    seed: int = param(0, "seed of the initialisation and of the window subsample", low=0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.k_min > self.k_max:
+            raise ConfigError(f"MapperConfig.k_min = {self.k_min} exceeds k_max = {self.k_max}; "
+                              "use k_min <= k_max")
+
+    def nested_config(self) -> NestedConfig:
+        """The :class:`NestedConfig` these fields describe (sub-GMM K range = the global one)."""
+        return NestedConfig(sigma_z_min=self.nested_sigma_z_min, rho_min=self.nested_rho_min,
+                            n_min=self.nested_n_min, sub_min_points=self.nested_sub_min_points,
+                            bic_improvement=self.nested_bic_improvement, k_min=self.k_min, k_max=self.k_max)
+
+
+@dataclass(frozen=True)
+class ScanStats:
+    """What one scan did (the MapperStats message); see the module docstring for the sentinels."""
+
+    scan_id: int
+    points_raw: int
+    points_filtered: int
+    points_window: int
+    k_global: int
+    k_final: int
+    nested_tried: bool
+    nested_adopted: bool
+    bic_global: float
+    bic_final: float
+    gamma_mean: float
+    gamma_min: float
+    gamma_max: float
+    gamma_valid: bool
+    cells_updated: int
+    processing_ms: float
+    method: str
+
+
+@dataclass(frozen=True, eq=False)
+class ScanResult:
+    """Stats and cell updates of one scan."""
+
+    stats: ScanStats
+    updates: MapUpdates
+
+
+def _columns(points: object) -> list[NDArray[np.float64]]:
+    names = getattr(getattr(points, "dtype", None), "names", None)
+    if names is None:
+        raise ConversionError(f"points must be a numpy structured array with fields "
+                              f"{', '.join(POINT_FIELDS)}; got {type(points).__name__}")
+    missing = [f for f in POINT_FIELDS if f not in names]
+    if missing:
+        raise ConversionError(f"points lack field(s) {', '.join(missing)}; the radar provides "
+                              f"{', '.join(POINT_FIELDS)}")
+    arr = np.asarray(points).reshape(-1)
+    return [np.asarray(arr[f], dtype=np.float64) for f in POINT_FIELDS]
+
+
+class TerrainMapper:
+    """Refines a preloaded elevation map scan by scan.
+
+    Parameters
+    ----------
+    elevation : ndarray, shape (rows, cols), float32
+        The preloaded map, metres MSL (row 0 = north); NaN = no data.
+    cell_lookup : callable
+        ``cell_lookup(x, y) -> (rows, cols, inside)`` for map frame metres (normally
+        ``PostGrid.cells_of_xy``); ``inside`` False marks points off the map.
+    config : MapperConfig, optional
+    """
+
+    def __init__(self, elevation: NDArray[np.floating], cell_lookup: CellLookup,
+                 config: MapperConfig | None = None) -> None:
+        self.config = config or MapperConfig()
+        self.map = ElevationMap(elevation, prior_sigma_m=self.config.prior_sigma_m)
+        self._lookup = cell_lookup
+        self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
+        self._warm: dict[int, GaussianMixtureModel] | None = None
+        self._scans_since_cold = 0
+        self._nested_cfg = self.config.nested_config()
+
+    def window_points(self) -> NDArray[np.float64]:
+        """The current window, shape (M, 3), map frame metres."""
+        if not self._window:
+            return np.empty((0, 3))
+        return np.concatenate(list(self._window))
+
+    def _filter(self, points: object) -> tuple[int, NDArray[np.float64], NDArray[np.float64],
+                                               NDArray[np.int64], NDArray[np.int64]]:
+        x, y, z, sh, sv = _columns(points)
+        ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(sh) & np.isfinite(sv)
+        ok &= (sv >= 0.0) & (sv < self.config.sigma_v_max)
+        xyz = np.column_stack((x[ok], y[ok], z[ok]))
+        sv = sv[ok]
+        if xyz.shape[0]:
+            rows, cols, inside = self._lookup(xyz[:, 0], xyz[:, 1])
+            rows = np.asarray(rows, dtype=np.int64)
+            cols = np.asarray(cols, dtype=np.int64)
+            inside = np.asarray(inside, dtype=bool)
+            nr, nc = self.map.shape
+            inside &= (rows >= 0) & (rows < nr) & (cols >= 0) & (cols < nc)
+        else:
+            rows = cols = np.empty(0, dtype=np.int64)
+            inside = np.empty(0, dtype=bool)
+        return x.shape[0], xyz[inside], sv[inside], rows[inside], cols[inside]
+
+    def _push_window(self, scan_id: int, xyz: NDArray[np.float64]) -> None:
+        cap = max(1, self.config.max_window_points // self.config.window_scans)
+        if xyz.shape[0] > cap:
+            rng = np.random.default_rng([self.config.seed, scan_id])
+            xyz = xyz[np.sort(rng.choice(xyz.shape[0], cap, replace=False))]
+        self._window.append(np.ascontiguousarray(xyz, dtype=np.float64))
+
+    def _fit(self, window: NDArray[np.float64]) -> tuple[GaussianMixtureModel, float] | None:
+        cfg = self.config
+        cold = (not cfg.warm_start or self._warm is None
+                or (cfg.cold_start_every > 0 and self._scans_since_cold >= cfg.cold_start_every))
+        try:
+            sweep = fit_gmm_sweep(window, cfg.k_min, cfg.k_max, cfg.tol, cfg.max_iter, cfg.seed,
+                                  reg_covar=cfg.reg_covar, warm=None if cold else self._warm)
+        except GmmError as exc:
+            logger.debug("no GMM this scan: %s", exc)
+            return None
+        self._scans_since_cold = 1 if cold else self._scans_since_cold + 1
+        if cfg.warm_start:
+            self._warm = dict(sweep.models)
+        return sweep.best, sweep.best.bic
+
+    def process_scan(self, scan_id: int, points: object) -> ScanResult:
+        """Process one radar scan.
+
+        Parameters
+        ----------
+        scan_id : int
+            0-based scan id.
+        points : ndarray, structured, shape (N,)
+            Float fields ``x y z`` (map frame ENU metres, z MSL), ``sigma_h sigma_v`` (1-σ metres).
+
+        Raises
+        ------
+        ConversionError
+            If ``points`` is not a structured array with those fields.
+        """
+        t0 = time.perf_counter()
+        cfg = self.config
+        n_raw, cur, sv, rows, cols = self._filter(points)
+        self._push_window(scan_id, cur)
+        window = self.window_points()
+        k_g = k_f = 0
+        bic_g = bic_f = 0.0
+        tried = adopted = False
+        gamma: NDArray[np.float64] | None = None
+        updates = MapUpdates.empty()
+        if cfg.method == "gmm":
+            fitted = None
+            if window.shape[0] >= max(cfg.min_fit_points, cfg.k_min):
+                fitted = self._fit(window)
+            if fitted is not None:
+                model, bic_g = fitted
+                k_g = k_f = model.n_components
+                bic_f = bic_g
+                if cfg.nested:
+                    res = refine_nested(model, window, self._nested_cfg, tol=cfg.tol, max_iter=cfg.max_iter,
+                                        reg_covar=cfg.reg_covar, seed=cfg.seed, bic_global=bic_g)
+                    model, tried, adopted = res.model, res.tried, res.adopted
+                    k_f, bic_f = res.k_final, res.bic_final
+                if cur.shape[0]:
+                    gamma = model.gamma_max(cur)
+                    if cfg.update_rule == "replace":
+                        updates = self.map.apply_replace(scan_id, rows, cols, cur[:, 2], gamma,
+                                                         tau_alt=cfg.tau_alt, tau_gamma=cfg.tau_gamma)
+                    else:
+                        updates = self.map.apply_fuse(scan_id, rows, cols, cur[:, 2], gamma, sv,
+                                                      tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k)
+        elif cfg.method == "averaging":
+            updates = averaging_update(self.map, scan_id, rows, cols, cur[:, 2], tau_alt=cfg.tau_alt)
+        else:
+            if window.shape[0] >= cfg.kmeans_k:
+                k_g = k_f = cfg.kmeans_k
+            updates = kmeans_update(self.map, scan_id, window, cur, rows, cols, n_clusters=cfg.kmeans_k,
+                                    seed=cfg.seed, tau_alt=cfg.tau_alt)
+        valid = gamma is not None and gamma.size > 0
+        stats = ScanStats(
+            scan_id=int(scan_id), points_raw=int(n_raw), points_filtered=int(cur.shape[0]),
+            points_window=int(window.shape[0]), k_global=int(k_g), k_final=int(k_f), nested_tried=bool(tried),
+            nested_adopted=bool(adopted), bic_global=float(bic_g), bic_final=float(bic_f),
+            gamma_mean=float(gamma.mean()) if valid else 0.0, gamma_min=float(gamma.min()) if valid else 0.0,
+            gamma_max=float(gamma.max()) if valid else 0.0, gamma_valid=bool(valid),
+            cells_updated=len(updates), processing_ms=(time.perf_counter() - t0) * 1e3, method=cfg.method,
+        )
+        return ScanResult(stats=stats, updates=updates)
