@@ -10,7 +10,8 @@ Modes (DESIGN §4):
   Before scan 0 the node waits until ``wait_for_subscribers`` readers are matched on ``/radar/scan``.
   If a command does not come within ``command_timeout_s``, the node logs an error and stops scanning
   (``failed`` is set) instead of hanging.
-* ``realtime``: a 4 Hz steady-clock timer publishes scan after scan with the latest command it has.
+* ``realtime``: a 4 Hz steady-clock timer publishes scan after scan with the latest command it has
+  (it too waits for ``wait_for_subscribers`` readers before scan 0).
 
 Timers run on the steady clock, never on sim time: this node is the one that drives ``/clock``.
 """
@@ -32,7 +33,7 @@ from radar_sim.radar import RadarConfig, RadarModel, RadarScanData
 from radar_sim.scenario_terrain import build_scenario_terrain
 from terrain_mapping.config import param, validate
 from terrain_mapping.conversions import array_to_pointcloud2
-from terrain_mapping.errors import ScenarioError
+from terrain_mapping.errors import ScenarioError, TerrainMappingError
 from terrain_mapping.recorder import qos_for_topic
 from terrain_mapping.ros_main import spin_node
 from terrain_mapping.ros_params import declare_config
@@ -43,6 +44,10 @@ SCAN_TOPIC = "/radar/scan"
 POINTS_TOPIC = "/radar/points"
 COMMAND_TOPIC = "/scan_controller/command"
 CLOCK_TOPIC = "/clock"
+
+
+class LockstepTimeout(TerrainMappingError):
+    """Lockstep waited longer than ``sim.command_timeout_s`` for a command."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +62,7 @@ class SimConfig:
     )
     scans: int = param(100, "scans to publish; 0 = until stopped", low=0, high=10_000_000)
     wait_for_subscribers: int = param(
-        1, "lockstep: readers of /radar/scan to wait for before scan 0", low=0, high=100
+        1, "readers of /radar/scan to wait for before scan 0", low=0, high=100
     )
     command_timeout_s: float = param(
         30.0,
@@ -106,9 +111,15 @@ class RadarSimNode(Node):
     """
 
     def __init__(
-        self, *, model: RadarModel | None = None, sim_config: SimConfig | None = None, **kwargs
+        self,
+        *,
+        model: RadarModel | None = None,
+        sim_config: SimConfig | None = None,
+        raise_on_failure: bool = False,
+        **kwargs,
     ) -> None:
         super().__init__("radar_sim", **kwargs)
+        self._raise_on_failure = raise_on_failure
         sim_overrides = dataclasses.asdict(sim_config) if sim_config is not None else None
         self.sim = declare_config(self, SimConfig, prefix="sim.", overrides=sim_overrides)
         radar_overrides = dataclasses.asdict(model.config) if model is not None else None
@@ -126,7 +137,7 @@ class RadarSimNode(Node):
         self._points_pub = self.create_publisher(PointCloud2, POINTS_TOPIC, qos_for_topic(POINTS_TOPIC))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, qos_for_topic(CLOCK_TOPIC))
         self.create_subscription(
-            AzimuthCommand, COMMAND_TOPIC, self._on_command, qos_for_topic(COMMAND_TOPIC, role="subscriber")
+            AzimuthCommand, COMMAND_TOPIC, self._on_command, qos_for_topic(COMMAND_TOPIC, role="loop")
         )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim.mode == "realtime":
@@ -173,13 +184,21 @@ class RadarSimNode(Node):
             return
         if time.monotonic() - self._last_published_wall > self.sim.command_timeout_s:
             self.failed = True
-            self.get_logger().error(
+            message = (
                 f"no command for scan {self.next_scan} within sim.command_timeout_s = "
                 f"{self.sim.command_timeout_s} s; stopping (is scan_controller running?)"
             )
+            self.get_logger().error(message)
+            if self._raise_on_failure:
+                # A standalone radar_sim process exits (code 2) so a supervisor sees the failure.
+                raise LockstepTimeout(message)
 
     def _realtime_tick(self) -> None:
         if self.done:
+            return
+        # Realtime runs also start only once their readers are matched: a scan published before the
+        # mapper matched is lost without a trace (neither processed nor counted as dropped).
+        if not self.started and self._scan_pub.get_subscription_count() < self.sim.wait_for_subscribers:
             return
         self.started = True
         self._publish_next()
@@ -199,7 +218,7 @@ class RadarSimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(lambda: RadarSimNode(), args)
+    return spin_node(lambda: RadarSimNode(raise_on_failure=True), args)
 
 
 if __name__ == "__main__":

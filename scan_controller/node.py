@@ -44,7 +44,7 @@ class ScanControllerNode(Node):
         self.commands_sent = 0
         self._pub = self.create_publisher(AzimuthCommand, COMMAND_TOPIC, qos_for_topic(COMMAND_TOPIC))
         self.create_subscription(
-            MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC, role="subscriber")
+            MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC, role="loop")
         )
 
     def _on_stats(self, stats: MapperStats) -> None:

@@ -45,6 +45,10 @@ class FieldSpec:
         """Human-readable allowed values, e.g. ``[1, 4]`` or ``one of replace, fuse``."""
         if self.choices is not None:
             return "one of " + ", ".join(str(c) for c in self.choices)
+        if isinstance(self.default, bool):
+            return "true or false"
+        if isinstance(self.default, str):
+            return "any text"
         lo = "-inf" if self.low is None else f"{self.low:g}"
         hi = "inf" if self.high is None else f"{self.high:g}"
         return f"{'(' if self.low_exclusive else '['}{lo}, {hi}]"

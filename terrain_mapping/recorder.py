@@ -31,19 +31,23 @@ log = logging.getLogger(__name__)
 
 #: The latched map: one message of history, delivered to late joiners (DESIGN §3).
 LATCHED_TOPICS = frozenset({"/terrain/elevation"})
-#: History a publisher keeps for late-joining recorders (a few minutes of scans at 4 Hz).
-HISTORY_DEPTH = 1000
+#: History a publisher keeps for late joiners: 25 s of scans at 4 Hz, far more than discovery takes
+#: (~2.5 s at worst here), and small enough that the history costs each node only a few MB.
+HISTORY_DEPTH = 100
 
 
 def qos_for_topic(topic: str, *, role: str = "publisher", depth: int | None = None) -> QoSProfile:
-    """The QoS of ``topic`` for a ``publisher``, a node's ``subscriber`` or the ``recorder``.
+    """The QoS of ``topic`` for a ``publisher``, a ``subscriber``, a ``loop`` link or the ``recorder``.
 
-    Everything is reliable. Publishers are transient-local with a deep history, so a recorder matched a
-    moment late still receives every message; a recorder asks for that history, nodes do not (a scan
-    must not be processed twice). ``/terrain/elevation`` keeps one message: it is the latched map.
+    Everything is reliable. Publishers are transient-local with a deep history. Readers that must not
+    miss a message even when matched a moment late ask for that history: the ``recorder``, and the
+    ``loop`` links of the lockstep cycle (the controller's stats, the radar's commands), which would
+    otherwise stall the loop when scan 0's stats beat discovery. A plain ``subscriber`` is volatile, so it
+    matches any publisher (a real radar driver included) and never processes a message twice.
+    ``/terrain/elevation`` keeps one message: it is the latched map.
     """
-    if role not in ("publisher", "subscriber", "recorder"):
-        raise ValueError(f"role must be publisher, subscriber or recorder; got {role!r}")
+    if role not in ("publisher", "subscriber", "loop", "recorder"):
+        raise ValueError(f"role must be publisher, subscriber, loop or recorder; got {role!r}")
     latched = topic in LATCHED_TOPICS
     transient = role != "subscriber" or latched
     return QoSProfile(

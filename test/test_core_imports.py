@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("terrain_mapping", "radar_sim", "scan_controller")
 # Modules allowed to use rclpy: the nodes and the application layer that runs them.
-ROS_MODULES = {"node", "mapper_node", "graph", "recorder", "player", "ros_params", "ros_main", "cli"}
+ROS_MODULES = {"node", "mapper_node", "graph", "recorder", "player", "ros_params", "ros_main", "cli", "param_files"}
 
 # One fresh interpreter imports the core modules one after the other and reports, for each, whether
 # rclpy was in sys.modules right after it: the first module that shows it is the one that imported it.
