@@ -1,0 +1,75 @@
+"""The paper's experiments (DESIGN §9: ``terrain-mapping experiment NAME --out DIR``), ROS-free.
+
+``table5`` (with Figs. 7–10), ``table6``, ``table7`` (with Table 8 and Fig. 11) and ``table9`` (with
+Fig. 12) run the pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
+and write each table as CSV and Markdown beside the paper's numbers, extended with the truth columns of
+metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all
+four into ``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything
+and writes it.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from terrain_mapping.errors import TerrainMappingError
+from terrain_mapping.experiments.common import DEFAULT_SEEDS, ExperimentResult
+
+__all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
+
+log = logging.getLogger(__name__)
+
+EXPERIMENTS: tuple[str, ...] = ("table5", "table6", "table7", "table9")
+
+
+def run_experiment(
+    name: str,
+    out_dir: str | Path,
+    *,
+    scans: int | None = None,
+    seeds: Sequence[int] | None = None,
+    show_progress: bool = True,
+) -> ExperimentResult:
+    """Run experiment ``name`` and write its tables, figures and ``summary.json`` into ``out_dir``.
+
+    Parameters
+    ----------
+    name : str
+        ``table5``, ``table6``, ``table7`` or ``table9``.
+    out_dir : str or Path
+        Output directory (created).
+    scans : int, optional
+        Scans per run (default: the scenarios', 100); a reduced size for tests.
+    seeds : sequence of int, optional
+        Seeds of the runs (default 0, 1, 2).
+    show_progress : bool
+        Draw a progress bar over the runs on stderr.
+
+    Raises
+    ------
+    TerrainMappingError
+        Unknown experiment name.
+    """
+    if name not in EXPERIMENTS:
+        raise TerrainMappingError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
+    from terrain_mapping.experiments import table5, table6, table7, table9
+
+    runners = {
+        "table5": table5.run_table5,
+        "table6": table6.run_table6,
+        "table7": table7.run_table7,
+        "table9": table9.run_table9,
+    }
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    result = runners[name](
+        out, scans=scans, seeds=tuple(DEFAULT_SEEDS if seeds is None else seeds), show_progress=show_progress
+    )
+    result.meta["wall_s"] = time.perf_counter() - t0
+    result.write()
+    log.info("experiment %s: %.1f s", name, result.meta["wall_s"])
+    print(f"{name}: wrote {out} in {result.meta['wall_s']:.1f} s")
+    return result

@@ -1,0 +1,394 @@
+"""Table 5 and Figs. 7–10: the global vs the nested GMM, per scan and on the scan where nesting matters most.
+
+How the per-scan numbers are obtained (and why they are what the mapper did; see
+:mod:`terrain_mapping.experiments.nested_tap`). The run is the rough
+scenario (``config/experiments/rough_jacksboro.yaml``, uncertainty on, rule ``replace``) with the mapper's
+``warm_start`` off, so every scan's global model is a cold K sweep, as in the paper, and a deterministic
+function of the mapper's window. After each scan's mapper step (the closed loop's progress hook) the
+experiment takes the mapper's window (``TerrainMapper.window_points()``), re-fits the global sweep with the
+mapper's own settings (``fit_gmm_sweep``) and calls ``refine_nested`` on it exactly as the mapper does; it
+then checks, scan by scan, that its K, BIC, nested tried/adopted and final K and BIC equal the mapper's
+published stats (``meta.mismatched_scans`` counts any difference; 0 expected). ``refine_nested`` returns
+the candidate model only when it is adopted, so for every tried scan the candidate is rebuilt with the
+public API (``component_statistics`` + a sub-sweep per refined component, spliced like the core does) and
+checked against the core's ``gamma_mean_nested``.
+
+All γ and BIC numbers here are over the *window* points (the points the models are fitted on and the
+adoption test uses). The scan shown in Table 5 / Figs. 9–10 is the one with the largest BIC improvement
+(BIC_global − BIC_candidate) among the scans whose nested model was adopted; if none was adopted, among
+the scans where it was tried; if none was tried, the scan with the lowest global mean γ_max.
+
+Extension: the truth columns of the same scenario for rules ``replace``/``fuse`` with nesting on and off,
+over the seeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_mapping.closed_loop import World
+from terrain_mapping.experiments.common import (
+    DEFAULT_SEEDS,
+    TRUTH_HEADERS,
+    TRUTH_KEYS,
+    ExperimentResult,
+    Runner,
+    Table,
+    fmt,
+    fmt_pm,
+    new_figure,
+    save_figure,
+    scenario_for,
+    seed_stats,
+)
+from terrain_mapping.experiments.nested_tap import NestedScan, NestedTap
+from terrain_mapping.experiments.paper import TABLE5
+from terrain_mapping.gmm import GaussianMixtureModel
+
+__all__ = ["run_table5"]
+
+SCENARIO = "rough_jacksboro"
+
+
+def _variants() -> list[tuple[str, str, bool]]:
+    return [
+        ("replace", "replace", True),
+        ("replace-nonested", "replace", False),
+        ("fuse", "fuse", True),
+        ("fuse-nonested", "fuse", False),
+    ]
+
+
+def run_table5(
+    out_dir: Path,
+    *,
+    scans: int | None = None,
+    seeds: tuple[int, ...] = DEFAULT_SEEDS,
+    show_progress: bool = True,
+) -> ExperimentResult:
+    """Run the Table 5 experiment into ``out_dir`` and return its result (not yet written)."""
+    runner = Runner(out_dir, len(seeds) * len(_variants()), "table5", show_progress=show_progress)
+    taps: dict[int, NestedTap] = {}
+    outcomes: dict[tuple[str, int], Any] = {}
+    mism = 0
+    try:
+        for seed in seeds:
+            for tag, rule, nested in _variants():
+                sc = scenario_for(
+                    SCENARIO,
+                    seed=seed,
+                    scans=scans,
+                    label=f"table5-{tag}",
+                    mapper={"update_rule": rule, "nested": nested, "warm_start": False},
+                )
+                tap = NestedTap() if tag == "replace" else None
+                out = runner.run(f"{tag}-seed{seed}", sc, observe=tap)
+                outcomes[(tag, seed)] = out
+                if tap is not None:
+                    taps[seed] = tap
+                    mism += tap.mismatches(out.record.scans)
+    finally:
+        runner.close()
+
+    seed0 = seeds[0]
+    tap0, run0 = taps[seed0], outcomes[("replace", seed0)]
+    pick = tap0.chosen()
+    figures = _figures(out_dir / "figures", tap0, pick, run0.world)
+    tables = [_main_table(pick), _seeds_table(taps), _truth_table(outcomes, seeds)]
+    meta = {
+        "scenario": SCENARIO,
+        "seeds": list(seeds),
+        "scans": run0.scenario.scans,
+        "mismatched_scans": mism,
+        "figure_seed": seed0,
+        "chosen_scan": None if pick is None else pick.scan_id,
+        "chosen_adopted": None if pick is None else pick.adopted,
+        "tried_scans": {str(s): sum(x.tried for x in t.scans) for s, t in taps.items()},
+        "adopted_scans": {str(s): sum(x.adopted for x in t.scans) for s, t in taps.items()},
+        "max_improvement_tried": {
+            str(s): max((x.bic_improvement for x in t.scans if x.tried), default=None)
+            for s, t in taps.items()
+        },
+        "chosen_gamma_change": _gamma_change(tap0, pick),
+        "per_scan": [vars(s) | {"bic_improvement": s.bic_improvement} for s in tap0.scans],
+    }
+    return ExperimentResult("table5", out_dir, tables, figures, meta)
+
+
+def _gamma_change(tap: NestedTap, pick: NestedScan | None) -> dict[str, float] | None:
+    """Per-point Δγ_max (nested − global) on the chosen scan's window: mean, % up/down, correlation with z."""
+    if pick is None or pick.scan_id not in tap.models:
+        return None
+    x, g, cand, _ = tap.models[pick.scan_id]
+    dg = cand.gamma_max(x) - g.gamma_max(x)
+    moved = np.abs(dg) > 1e-3
+    corr = float(np.corrcoef(x[moved, 2], dg[moved])[0, 1]) if moved.sum() > 2 else None
+    return {
+        "mean": float(dg.mean()),
+        "pct_up": float(100 * np.mean(dg > 1e-3)),
+        "pct_down": float(100 * np.mean(dg < -1e-3)),
+        "corr_z_moved": corr,
+    }
+
+
+def _main_table(pick: NestedScan | None) -> Table:
+    pg, pn = TABLE5["global"], TABLE5["nested"]
+    if pick is None:
+        rows = [{"quantity": q} for q in ("scan_id", "k", "mean_gamma", "min_gamma", "bic")]
+        return Table(
+            "table5",
+            "Table 5: global vs nested GMM",
+            rows,
+            ["quantity"],
+            [[r["quantity"]] for r in rows],
+            "no scan had a GMM",
+        )
+    ours = {
+        "scan_id": (pick.scan_id, pick.scan_id),
+        "k": (pick.k_global, pick.k_nested),
+        "mean_gamma": (pick.gamma_mean_global, pick.gamma_mean_nested),
+        "min_gamma": (pick.gamma_min_global, pick.gamma_min_nested),
+        "bic": (pick.bic_global, pick.bic_nested),
+    }
+    paper = {
+        "scan_id": (TABLE5["scan_id"],) * 2,
+        **{k: (pg[k], pn[k]) for k in ("k", "mean_gamma", "min_gamma", "bic")},
+    }
+    names = {
+        "scan_id": "Scan ID",
+        "k": "Clusters (K)",
+        "mean_gamma": "Mean γ_max",
+        "min_gamma": "Min γ_max",
+        "bic": "BIC",
+    }
+    digits = {"scan_id": 0, "k": 0, "mean_gamma": 3, "min_gamma": 3, "bic": 0}
+    rows, cells = [], []
+    for q, (g, n) in ours.items():
+        rows.append(
+            {
+                "quantity": q,
+                "global": g,
+                "nested": n,
+                "paper_global": paper[q][0],
+                "paper_nested": paper[q][1],
+            }
+        )
+        d = digits[q]
+        cells.append([names[q], fmt(g, d), fmt(n, d), fmt(paper[q][0], d), fmt(paper[q][1], d)])
+    state = "adopted" if pick.adopted else ("tried, not adopted" if pick.tried else "not tried")
+    note = (
+        f"Our scan {pick.scan_id} (seed 0, nested model {state}): largest BIC improvement among the scans "
+        "whose nested model was adopted (else tried). γ_max and BIC over the scan's window points "
+        f"({pick.n_window}); our BIC is on map-frame metres, the paper's scale is not stated."
+    )
+    return Table(
+        "table5",
+        "Table 5: global vs nested GMM on the scan where nesting matters most",
+        rows,
+        ["", "global (ours)", "nested (ours)", "global (paper)", "nested (paper)"],
+        cells,
+        note,
+    )
+
+
+def _seeds_table(taps: dict[int, NestedTap]) -> Table:
+    rows, cells = [], []
+    for seed, tap in taps.items():
+        p = tap.chosen()
+        tried = sum(s.tried for s in tap.scans)
+        adopted = sum(s.adopted for s in tap.scans)
+        if p is None:
+            continue
+        rows.append(
+            {
+                "seed": seed,
+                "scans_tried": tried,
+                "scans_adopted": adopted,
+                "scan_id": p.scan_id,
+                "adopted": p.adopted,
+                "k_global": p.k_global,
+                "k_nested": p.k_nested,
+                "mean_gamma_global": p.gamma_mean_global,
+                "mean_gamma_nested": p.gamma_mean_nested,
+                "min_gamma_global": p.gamma_min_global,
+                "min_gamma_nested": p.gamma_min_nested,
+                "bic_global": p.bic_global,
+                "bic_nested": p.bic_nested,
+                "bic_improvement": p.bic_improvement,
+            }
+        )
+        cells.append(
+            [
+                str(seed),
+                f"{tried} / {adopted}",
+                str(p.scan_id),
+                f"{p.k_global} → {p.k_nested}",
+                f"{p.gamma_mean_global:.3f} → {p.gamma_mean_nested:.3f}",
+                f"{p.gamma_min_global:.3f} → {p.gamma_min_nested:.3f}",
+                fmt(p.bic_improvement, 0),
+            ]
+        )
+    return Table(
+        "table5_seeds",
+        "Table 5 over seeds: the chosen scan of each seed",
+        rows,
+        ["seed", "scans nested tried / adopted", "scan", "K", "mean γ_max", "min γ_max", "BIC improvement"],
+        cells,
+    )
+
+
+def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -> Table:
+    keys = ["total_updates", "mean_change_m", "max_change_m", "nested_adopted_scans", *TRUTH_KEYS]
+    rows, cells = [], []
+    for tag, rule, nested in _variants():
+        ms = [outcomes[(tag, s)].metrics for s in seeds]
+        row = {"rule": rule, "nested": nested, "n_seeds": len(ms), **seed_stats(ms, keys)}
+        rows.append(row)
+        cells.append(
+            [
+                rule,
+                "on" if nested else "off",
+                fmt_pm(row, "total_updates", 0),
+                fmt_pm(row, "nested_adopted_scans", 1),
+                fmt_pm(row, "mean_change_m"),
+                *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+            ]
+        )
+    headers = [
+        "rule",
+        "nested",
+        "updates",
+        "nested adopted scans",
+        "mean change (m)",
+        *(TRUTH_HEADERS[k] for k in TRUTH_KEYS),
+    ]
+    return Table(
+        "table5_truth",
+        "Table 5 extension: nesting on/off against the truth (mean ± std over seeds)",
+        rows,
+        headers,
+        cells,
+    )
+
+
+# --------------------------------------------------------------------------------------------- figures
+def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, world: World) -> dict[str, Path]:
+    sid = np.array([s.scan_id for s in tap.scans])
+    tried = np.array([s.tried for s in tap.scans], dtype=bool)
+    adopted = np.array([s.adopted for s in tap.scans], dtype=bool)
+    out: dict[str, Path] = {}
+
+    fig = new_figure(8.0, 3.8)
+    ax = fig.add_subplot()
+    ax.plot(sid, [s.gamma_mean_global for s in tap.scans], color="tab:blue", lw=1.5, label="global GMM")
+    gn = np.array([s.gamma_mean_nested for s in tap.scans])
+    ax.plot(sid[tried], gn[tried], "o", mfc="none", mec="tab:orange", ms=6, label="nested candidate (tried)")
+    ax.plot(sid[adopted], gn[adopted], "o", color="tab:red", ms=6, label="nested adopted")
+    if pick is not None:
+        ax.axvline(pick.scan_id, color="0.4", ls=":", lw=1.2, label=f"scan {pick.scan_id} (Table 5)")
+    ax.set_xlabel("scan id")
+    ax.set_ylabel("mean γ_max over the window")
+    ax.set_title("Fig. 7: mean responsibility, global vs nested GMM (seed 0)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    out["Fig. 7: mean γ_max per scan, global vs nested candidate"] = save_figure(
+        fig, fig_dir / "fig07_mean_gamma.png"
+    )
+
+    fig = new_figure(8.0, 3.8)
+    ax = fig.add_subplot()
+    imp = np.array([s.bic_improvement for s in tap.scans])
+    ax.bar(sid[tried & ~adopted], imp[tried & ~adopted], color="tab:gray", width=0.8, label="tried, rejected")
+    ax.bar(sid[adopted], imp[adopted], color="tab:red", width=0.8, label="adopted")
+    ax.axhline(10.0, color="black", ls="--", lw=1.0, label="threshold 10")
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.set_yscale("symlog", linthresh=10.0)
+    ax.set_xlim(-1, max(int(sid.max()) + 1, 1) if sid.size else 1)
+    ax.set_xlabel("scan id")
+    ax.set_ylabel("BIC_global − BIC_nested")
+    ax.set_title("Fig. 8: BIC improvement of the nested candidate (scans where nesting was tried)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    out["Fig. 8: BIC improvement per scan"] = save_figure(fig, fig_dir / "fig08_bic_improvement.png")
+
+    if pick is None:
+        return out
+    if pick.scan_id in tap.models:
+        x, g, cand, colours = tap.models[pick.scan_id]
+        _fig9(fig_dir, out, pick, x, g, cand)
+        _fig10(fig_dir, out, pick, x, g, cand, colours, world)
+    return out
+
+
+def _fig9(
+    fig_dir: Path,
+    out: dict[str, Path],
+    pick: NestedScan,
+    x: NDArray[np.float64],
+    g: GaussianMixtureModel,
+    cand: GaussianMixtureModel,
+) -> None:
+    dg = cand.gamma_max(x) - g.gamma_max(x)
+    fig = new_figure(10.0, 4.0)
+    a, b = fig.subplots(1, 2)
+    a.hist(dg, bins=40, color="tab:purple", alpha=0.8)
+    a.set_yscale("log")
+    a.axvline(0.0, color="black", lw=0.8)
+    a.set_xlabel("Δγ_max = nested − global")
+    a.set_ylabel("window points (log)")
+    up, down = 100 * np.mean(dg > 1e-3), 100 * np.mean(dg < -1e-3)
+    a.set_title(
+        f"(a) scan {pick.scan_id}: mean Δ {dg.mean():+.3f}; {up:.0f} % up, {down:.0f} % down (|Δ| > 0.001)",
+        fontsize=10,
+    )
+    b.scatter(dg, x[:, 2], s=3, c="tab:purple", alpha=0.4, edgecolors="none")
+    b.axvline(0.0, color="black", lw=0.8)
+    b.set_xlabel("Δγ_max = nested − global")
+    b.set_ylabel("z (m MSL)")
+    b.set_title("(b) γ_max change vs elevation")
+    for axis in (a, b):
+        axis.grid(True, alpha=0.3)
+    fig.suptitle("Fig. 9: responsibility change from the nested refinement")
+    out["Fig. 9: per-point γ_max change and its relation to elevation"] = save_figure(
+        fig, fig_dir / "fig09_gamma_change.png"
+    )
+
+
+def _fig10(
+    fig_dir: Path,
+    out: dict[str, Path],
+    pick: NestedScan,
+    x: NDArray[np.float64],
+    g: GaussianMixtureModel,
+    cand: GaussianMixtureModel,
+    colours: NDArray[np.int64],
+    world: World,
+) -> None:
+    fl = world.terrain.flight
+    (x0, y0), (dx, dy) = fl.start_xy, fl.direction
+    along = ((x[:, 0] - x0) * dx + (x[:, 1] - y0) * dy) / 1e3
+    fig = new_figure(11.0, 4.4)
+    axes = fig.subplots(1, 2, sharey=True)
+    n_col = int(colours.max()) + 1
+    cmap = matplotlib.colormaps["tab10" if n_col <= 10 else "tab20"]
+    for axis, model, name, col in zip(
+        axes, (g, cand), ("global GMM", "nested GMM"), (np.arange(g.n_components), colours), strict=True
+    ):
+        lab = col[model.predict(x)]
+        axis.scatter(along, x[:, 2], c=cmap(lab % cmap.N), s=3, edgecolors="none")
+        axis.set_title(f"{name}: K = {model.n_components}, mean γ_max {model.gamma_max(x).mean():.3f}")
+        axis.set_xlabel("along-track distance from the start (km)")
+        axis.grid(True, alpha=0.3)
+    axes[0].set_ylabel("z (m MSL)")
+    fig.suptitle(
+        f"Fig. 10: clustering of scan {pick.scan_id}'s window (colour = component; an unsplit "
+        "component keeps its colour)"
+    )
+    out["Fig. 10: the global and nested clusterings of that scan's window"] = save_figure(
+        fig, fig_dir / "fig10_clusterings.png"
+    )

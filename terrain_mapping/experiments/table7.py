@@ -1,0 +1,268 @@
+"""Tables 7–8 and Fig. 11: model complexity and responsibility across terrain types.
+
+Terrains: ``synthetic:rough|moderate|smooth`` (the paper's Gangwon, Jeju Island, Yeonggwang–Gimje
+classes; ``config/experiments/synthetic_*.yaml``) with the run seed as the terrain realisation, so each
+seed is a new terrain of the class, and the real DEM ``sample:jacksboro`` (rough) as a real-terrain row.
+The paper's standard setting: uncertainty on, ``tau_alt`` = 3 m.
+
+Table 7 (rule ``replace``, the paper's): average final K over all scans of all seeds and its spread
+(std over those scans; the range of the per-seed averages beside it), the share of scans whose mean
+γ_max ≥ 0.85 (mean ± std over seeds), the average K of the *global* sweep, how often it sits at k_max,
+and the scans with an adopted nested model. Table 8: the distribution of the final K. ``table7_truth``:
+the truth columns of both rules. Fig. 11: mean γ_max per scan for each terrain (seed 0 bold).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+
+from terrain_mapping.experiments.common import (
+    DEFAULT_SEEDS,
+    TRUTH_HEADERS,
+    TRUTH_KEYS,
+    ExperimentResult,
+    Runner,
+    RunOutcome,
+    Table,
+    fmt,
+    fmt_pm,
+    new_figure,
+    save_figure,
+    scenario_for,
+    seed_stats,
+)
+from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
+from terrain_mapping.roughness import rms_roughness
+
+__all__ = ["TERRAINS", "run_table7"]
+
+#: (row name, scenario file, paper class or None, terrain seed follows the run seed)
+TERRAINS: tuple[tuple[str, str, str | None, bool], ...] = (
+    ("synthetic rough", "synthetic_rough", "rough", True),
+    ("synthetic moderate", "synthetic_moderate", "moderate", True),
+    ("synthetic smooth", "synthetic_smooth", "smooth", True),
+    ("Jacksboro (real, rough)", "rough_jacksboro", None, False),
+)
+RULES = ("replace", "fuse")
+_TRUTH = ("total_updates", "mean_change_m", "max_change_m", *TRUTH_KEYS)
+
+
+def run_table7(
+    out_dir: Path,
+    *,
+    scans: int | None = None,
+    seeds: tuple[int, ...] = DEFAULT_SEEDS,
+    show_progress: bool = True,
+) -> ExperimentResult:
+    """Run the Table 7–8 experiment into ``out_dir`` and return its result (not yet written)."""
+    runner = Runner(out_dir, len(TERRAINS) * len(RULES) * len(seeds), "table7", show_progress=show_progress)
+    runs: dict[tuple[str, str], list[RunOutcome]] = {}
+    sigma_t: dict[str, list[float]] = {}
+    post_step: dict[str, list[float]] = {}
+    try:
+        for name, file, _, tseed in TERRAINS:
+            for rule in RULES:
+                for seed in seeds:
+                    sc = scenario_for(
+                        file,
+                        seed=seed,
+                        scans=scans,
+                        terrain_seed=tseed,
+                        label=f"table7-{file}-{rule}",
+                        mapper={"update_rule": rule},
+                    )
+                    out = runner.run(f"{file}-{rule}-seed{seed}", sc)
+                    runs.setdefault((name, rule), []).append(out)
+                    if rule == RULES[0]:
+                        terrain = runner.terrain(sc)[0]
+                        sigma_t.setdefault(name, []).append(rms_roughness(terrain.dem))
+                        post_step.setdefault(name, []).append(_post_step(terrain.preload))
+    finally:
+        runner.close()
+    t7, t8 = _k_tables(runs, sigma_t, post_step, seeds)
+    truth = _truth_table(runs)
+    figures = {"Fig. 11: mean γ_max per scan across terrain types": _fig11(out_dir / "figures", runs)}
+    n_scans = runs[(TERRAINS[0][0], RULES[0])][0].scenario.scans
+    meta = {"seeds": list(seeds), "scans": n_scans, "terrains": [t[1] for t in TERRAINS]}
+    return ExperimentResult("table7", out_dir, [t7, t8, truth], figures, meta)
+
+
+def _post_step(preload: np.ndarray) -> float:
+    """Median |Δz| between neighbouring posts of the map, metres: how much the terrain varies in a cell."""
+    p = np.asarray(preload, dtype=np.float64)
+    d = np.concatenate([np.abs(np.diff(p, axis=0)).ravel(), np.abs(np.diff(p, axis=1)).ravel()])
+    return float(np.nanmedian(d))
+
+
+def _scan_arrays(outs: list[RunOutcome]) -> tuple[np.ndarray, np.ndarray]:
+    """Final and global K of every scan with a model, pooled over the runs."""
+    kf, kg = [], []
+    for o in outs:
+        for s in o.record.scans:
+            if int(s.stats["k_final"]) > 0:
+                kf.append(int(s.stats["k_final"]))
+                kg.append(int(s.stats["k_global"]))
+    return np.array(kf, dtype=np.int64), np.array(kg, dtype=np.int64)
+
+
+def _k_tables(
+    runs: dict[tuple[str, str], list[RunOutcome]],
+    sigma_t: dict[str, list[float]],
+    post_step: dict[str, list[float]],
+    seeds: tuple[int, ...],
+) -> tuple[Table, Table]:
+    rows7, cells7, rows8, cells8 = [], [], [], []
+    all_k = sorted({int(k) for (_, r), outs in runs.items() if r == "replace" for k in _scan_arrays(outs)[0]})
+    for name, _, cls, _ in TERRAINS:
+        outs = runs[(name, "replace")]
+        kf, kg = _scan_arrays(outs)
+        k_max = outs[0].scenario.mapper.k_max
+        per_seed = [
+            float(np.mean(_scan_arrays([o])[0])) if _scan_arrays([o])[0].size else float("nan") for o in outs
+        ]
+        st = seed_stats(
+            [o.metrics for o in outs],
+            ["scans_resp_ge_085_pct", "nested_adopted_scans", "mean_responsibility"],
+        )
+        row: dict[str, Any] = {
+            "terrain": name,
+            "paper_region": TERRAIN_REGIONS.get(cls or "", ""),
+            "n_seeds": len(outs),
+            "sigma_t_median_m": float(np.mean(sigma_t[name])),
+            "post_step_median_m": float(np.mean(post_step[name])),
+            "avg_k": float(kf.mean()) if kf.size else None,
+            "k_std": float(kf.std()) if kf.size else None,
+            "avg_k_seed_min": float(np.nanmin(per_seed)),
+            "avg_k_seed_max": float(np.nanmax(per_seed)),
+            "avg_k_global": float(kg.mean()) if kg.size else None,
+            "k_global_at_kmax_pct": float(100 * np.mean(kg == k_max)) if kg.size else None,
+            **st,
+        }
+        p7 = TABLE7.get(cls or "", {})
+        row |= {f"paper_{k}": v for k, v in p7.items()}
+        rows7.append(row)
+        cells7.append(
+            [
+                name,
+                row["paper_region"] or "—",
+                fmt(row["sigma_t_median_m"], 1),
+                fmt(row["post_step_median_m"], 1),
+                f"{fmt(row['avg_k'])} ({fmt(row['avg_k_seed_min'])}–{fmt(row['avg_k_seed_max'])})",
+                fmt(p7.get("avg_k"), 1),
+                fmt(row["k_std"]),
+                fmt(p7.get("k_std"), 1),
+                fmt_pm(row, "scans_resp_ge_085_pct", 1),
+                fmt(p7.get("resp_ge_085_pct"), 0),
+                fmt_pm(row, "mean_responsibility", 3),
+                fmt(row["avg_k_global"]),
+                fmt(row["k_global_at_kmax_pct"], 0),
+                fmt_pm(row, "nested_adopted_scans", 1),
+            ]
+        )
+        dist = {k: float(100 * np.mean(kf == k)) if kf.size else 0.0 for k in all_k}
+        r8 = {
+            "terrain": name,
+            "paper_region": row["paper_region"],
+            **{f"pct_k{k}": v for k, v in dist.items()},
+        }
+        p8 = TABLE8.get(cls or "")
+        if p8:
+            r8 |= {f"paper_pct_k{k}": v for k, v in p8.items()}
+        rows8.append(r8)
+        ge8 = sum(v for k, v in dist.items() if k >= 8)
+        cells8.append([name, *(f"{dist.get(k, 0.0):.0f} %" for k in range(2, 8)), f"{ge8:.0f} %"])
+        if p8:
+            cells8.append(
+                [f"  paper: {TERRAIN_REGIONS[cls]}", *(f"{p8.get(k, 0.0):.0f} %" for k in range(2, 8)), "—"]
+            )
+    h7 = [
+        "terrain",
+        "paper region",
+        "median σ_T (m)",
+        "post-to-post Δz (m)",
+        "avg K (seed range)",
+        "(paper)",
+        "K std",
+        "(paper)",
+        "scans γ ≥ 0.85 (%)",
+        "(paper)",
+        "mean γ_max",
+        "avg K global",
+        "K global = k_max (%)",
+        "nested adopted scans",
+    ]
+    n = ", ".join(map(str, seeds))
+    t7 = Table(
+        "table7",
+        "Table 7: average GMM components and high-responsibility scans (rule replace)",
+        rows7,
+        h7,
+        cells7,
+        f"Seeds {n}; synthetic rows: one terrain realisation per seed. K = final model's "
+        "(after nesting); avg K and K std pooled over all scans of all seeds.",
+    )
+    t8 = Table(
+        "table8",
+        "Table 8: distribution of the selected (final) K, % of scans",
+        rows8,
+        ["terrain", *(f"K = {k}" for k in range(2, 8)), "K ≥ 8"],
+        cells8,
+        "The CSV holds every K observed (nesting can give K > 7).",
+    )
+    return t7, t8
+
+
+def _truth_table(runs: dict[tuple[str, str], list[RunOutcome]]) -> Table:
+    rows, cells = [], []
+    for name, *_ in TERRAINS:
+        for rule in RULES:
+            ms = [o.metrics for o in runs[(name, rule)]]
+            row = {"terrain": name, "rule": rule, "n_seeds": len(ms), **seed_stats(ms, _TRUTH)}
+            rows.append(row)
+            cells.append(
+                [
+                    name,
+                    rule,
+                    fmt_pm(row, "total_updates", 0),
+                    fmt_pm(row, "mean_change_m"),
+                    *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+                ]
+            )
+    headers = ["terrain", "rule", "updates", "mean change (m)", *(TRUTH_HEADERS[k] for k in TRUTH_KEYS)]
+    return Table(
+        "table7_truth",
+        "Table 7 extension: accuracy against the truth per terrain (mean ± std over seeds)",
+        rows,
+        headers,
+        cells,
+    )
+
+
+def _fig11(fig_dir: Path, runs: dict[tuple[str, str], list[RunOutcome]]) -> Path:
+    fig = new_figure(9.0, 4.2)
+    ax = fig.add_subplot()
+    colours = matplotlib.colormaps["tab10"]
+    for i, (name, *_) in enumerate(TERRAINS):
+        for j, o in enumerate(runs[(name, "replace")]):
+            recs = o.record.scan_records()
+            sid = np.array([r.scan_id for r in recs])
+            g = np.array([r.mean_gamma_max for r in recs])
+            ax.plot(
+                sid,
+                g,
+                color=colours(i),
+                lw=1.6 if j == 0 else 0.6,
+                alpha=1.0 if j == 0 else 0.45,
+                label=name if j == 0 else None,
+            )
+    ax.axhline(0.85, color="black", ls="--", lw=1.0, label="0.85")
+    ax.set_xlabel("scan id")
+    ax.set_ylabel("mean γ_max of the scan's points")
+    ax.set_title("Fig. 11: mean responsibility across terrain types (seed 0 bold, other seeds thin)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left", ncol=3)
+    return save_figure(fig, fig_dir / "fig11_mean_gamma_terrains.png")

@@ -1,0 +1,176 @@
+"""Table 9 and Fig. 12: the proposed method against grid-cell averaging and K-means (k = 3).
+
+The paper's setting: uncertainty off and ``tau_alt`` = 1 m (its "Proposed" row equals Table 6's Case 3),
+on the rough scenario ``config/experiments/rough_jacksboro.yaml``. Methods, each in its own closed loop
+over the same scenario, scans and seeds:
+
+- proposed, rule ``replace`` (the paper's), azimuth by Table 1 (``controller.policy=responsibility``);
+- proposed, rule ``fuse`` (ours), same controller;
+- averaging and K-means (k = 3): their own update rule (a cell takes the mean of its points, or of its
+  dominant cluster's points, when it differs by more than ``tau_alt``) and the update-count azimuth
+  policy (``controller.policy=update_count``), since they have no responsibilities.
+
+Scans are "the same" in the sense of the same flight, radar seed and number of scans: the azimuth each
+method commands changes what its radar sees, as in the paper. Runtime is the mapper's compute per scan.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+from terrain_mapping.experiments.common import (
+    DEFAULT_SEEDS,
+    TRUTH_HEADERS,
+    TRUTH_KEYS,
+    ExperimentResult,
+    Runner,
+    RunOutcome,
+    Table,
+    fmt,
+    fmt_pm,
+    new_figure,
+    save_figure,
+    scenario_for,
+    seed_stats,
+)
+from terrain_mapping.experiments.paper import TABLE9
+
+__all__ = ["METHODS", "run_table9"]
+
+SCENARIO = "rough_jacksboro"
+
+#: (row name, tag, mapper overrides, controller policy, paper row)
+METHODS: tuple[tuple[str, str, dict[str, str], str, str | None], ...] = (
+    (
+        "Proposed (gmm, replace)",
+        "gmm-replace",
+        {"method": "gmm", "update_rule": "replace"},
+        "responsibility",
+        "gmm",
+    ),
+    ("Proposed + fuse (ours)", "gmm-fuse", {"method": "gmm", "update_rule": "fuse"}, "responsibility", None),
+    ("Averaging", "averaging", {"method": "averaging"}, "update_count", "averaging"),
+    ("K-means (k = 3)", "kmeans", {"method": "kmeans"}, "update_count", "kmeans"),
+)
+_KEYS = (
+    "total_updates",
+    "distinct_cells",
+    "mean_change_m",
+    "max_change_m",
+    "runtime_ms.mean",
+    "runtime_ms.p95",
+    *TRUTH_KEYS,
+)
+
+
+def run_table9(
+    out_dir: Path,
+    *,
+    scans: int | None = None,
+    seeds: tuple[int, ...] = DEFAULT_SEEDS,
+    show_progress: bool = True,
+) -> ExperimentResult:
+    """Run the Table 9 experiment into ``out_dir`` and return its result (not yet written)."""
+    runner = Runner(out_dir, len(METHODS) * len(seeds), "table9", show_progress=show_progress)
+    runs: dict[str, list[RunOutcome]] = {}
+    try:
+        for _, tag, mapper, policy, _ in METHODS:
+            for seed in seeds:
+                sc = scenario_for(
+                    SCENARIO,
+                    seed=seed,
+                    scans=scans,
+                    label=f"table9-{tag}",
+                    radar={"uncertainty": False},
+                    mapper={**mapper, "tau_alt": 1.0},
+                    controller={"policy": policy},
+                )
+                runs.setdefault(tag, []).append(runner.run(f"{tag}-seed{seed}", sc))
+    finally:
+        runner.close()
+    rows, cells = [], []
+    for name, tag, _, policy, paper_key in METHODS:
+        vals = [o.values() for o in runs[tag]]
+        row = {
+            "method": name,
+            "tag": tag,
+            "azimuth_policy": policy,
+            "n_seeds": len(vals),
+            **seed_stats(vals, _KEYS),
+        }
+        p = TABLE9.get(paper_key or "", {})
+        row |= {f"paper_{k}": v for k, v in p.items()}
+        rows.append(row)
+        cells.append(
+            [
+                name,
+                fmt_pm(row, "total_updates", 0),
+                fmt(p.get("total_updates")),
+                fmt_pm(row, "distinct_cells", 0),
+                fmt_pm(row, "mean_change_m"),
+                fmt(p.get("mean_change_m")),
+                fmt_pm(row, "max_change_m"),
+                fmt(p.get("max_change_m")),
+                fmt_pm(row, "runtime_ms_mean", 1),
+                fmt(1e3 * p["runtime_s"], 1) if p else "n/a",
+                *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+            ]
+        )
+    headers = [
+        "method",
+        "total updates",
+        "(paper)",
+        "distinct cells",
+        "mean change (m)",
+        "(paper)",
+        "max change (m)",
+        "(paper)",
+        "runtime (ms/scan)",
+        "(paper)",
+        *(TRUTH_HEADERS[k] for k in TRUTH_KEYS),
+    ]
+    n_scans = runs[METHODS[0][1]][0].scenario.scans
+    note = (
+        f"Uncertainty off, τ_alt = 1 m; mean ± std over seeds {', '.join(map(str, seeds))}, {n_scans} scans "
+        "per run. Runtime: mapper compute per scan on this machine (the paper's in ms for comparison)."
+    )
+    table = Table("table9", "Table 9: comparison of methods", rows, headers, cells, note)
+    figures = {
+        "Fig. 12: updated grids and azimuth command per scan for each method": _fig12(
+            out_dir / "figures", runs
+        )
+    }
+    meta = {"scenario": SCENARIO, "seeds": list(seeds), "scans": n_scans}
+    return ExperimentResult("table9", out_dir, [table], figures, meta)
+
+
+def _fig12(fig_dir: Path, runs: dict[str, list[RunOutcome]]) -> Path:
+    fig = new_figure(9.0, 6.4)
+    a, b = fig.subplots(2, 1, sharex=True)
+    colours = matplotlib.colormaps["tab10"]
+    for i, (name, tag, *_) in enumerate(METHODS):
+        recs = runs[tag][0].record.scans
+        sid = np.array([s.scan_id for s in recs])
+        a.plot(sid, [s.stats["cells_updated"] for s in recs], color=colours(i), lw=1.3, label=name)
+        b.step(
+            sid,
+            [s.azimuth_limit_deg + 0.04 * (i - 1.5) for s in recs],
+            where="mid",
+            color=colours(i),
+            lw=1.5,
+            label=name,
+        )
+    a.set_ylabel("updated cells in the scan")
+    a.set_title("(a) updated grids per scan")
+    a.legend(fontsize=8, ncol=2)
+    b.set_ylabel("azimuth limit θ (deg)")
+    b.set_xlabel("scan id")
+    b.set_title("(b) azimuth scan command per scan (lines offset by ±0.06° to stay visible)")
+    b.set_ylim(0.5, 4.6)
+    for axis in (a, b):
+        axis.grid(True, alpha=0.3)
+    fig.suptitle("Fig. 12: methods compared, seed 0 (uncertainty off, τ_alt = 1 m)")
+    return save_figure(fig, fig_dir / "fig12_methods.png")
