@@ -41,7 +41,8 @@ def build_world(scenario: Scenario, terrain: ScenarioTerrain | None = None) -> W
     """Terrain, radar and mapper of ``scenario`` (pass ``terrain`` to reuse an already built one)."""
     terrain = terrain or build_scenario_terrain(scenario.terrain, scenario.flight)
     radar = RadarModel(terrain.truth, terrain.flight, scenario.radar)
-    mapper = TerrainMapper(terrain.preload, terrain.grid.cells_of_xy, scenario.mapper)
+    mapper = TerrainMapper(terrain.preload, terrain.grid.cells_of_xy, scenario.mapper,
+                           fractional_lookup=terrain.grid.fractional_cells_of_xy)
     return World(terrain=terrain, radar=radar, mapper=mapper)
 
 

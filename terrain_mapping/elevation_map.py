@@ -22,9 +22,12 @@ Rule ``fuse`` (ours). A point with ``γ_max > tau_gamma`` is a measurement of th
 the radar evidence since then (``W = Σ w``, ``S = Σ w z``), giving the radar estimate ``m = S / W`` with
 variance ``1 / W``. After adding a scan's points:
 
-- change test: ``|m - base| > change_k * sqrt(v_b + 1 / W)`` (or the base is no data) means the terrain
-  CHANGED: the cell is reset to the radar, ``z = m``, ``variance = 1 / W``, and that becomes the new base
-  (evidence cleared), so the stale preload no longer pulls the estimate back;
+- change test: ``|m - base| > change_k * sqrt(v_b + 1 / W)`` (or the base is no data), on at least
+  ``min_reset_points`` points of evidence, means the terrain CHANGED: the cell is reset to the radar,
+  ``z = m``, ``variance = 1 / W``, and that becomes the new base (evidence cleared), so the stale
+  preload no longer pulls the estimate back;
+- a change detected on fewer points is held: the cell is not written this scan and the evidence keeps
+  accumulating, so a single outlier with a high γ cannot move the cell by tens of metres;
 - otherwise it AGREES: the cell is the Kalman (inverse-variance) fusion of base and evidence,
   ``z = (base / v_b + S) / (1 / v_b + W)``, ``variance = 1 / (1 / v_b + W)``.
 
@@ -205,7 +208,8 @@ class ElevationMap:
         return self._write(scan_id, lin[q][order], vv[q][order], np.full(order.shape[0], np.nan))
 
     def apply_fuse(self, scan_id: int, rows: object, cols: object, z: object, gamma: object,
-                   sigma_v: object, *, tau_gamma: float = 0.8, change_k: float = 3.0) -> MapUpdates:
+                   sigma_v: object, *, tau_gamma: float = 0.8, change_k: float = 3.0,
+                   min_reset_points: int = 1) -> MapUpdates:
         """Our rule: change test against the cell's variance, then reset or Kalman fusion.
 
         Parameters
@@ -220,6 +224,9 @@ class ElevationMap:
             Points need γ_max above this (strict) to count as evidence.
         change_k : float
             Multiplier of the change test's standard deviation.
+        min_reset_points : int
+            Points of evidence (accumulated since the last reset) a cell needs before the change test
+            may reset it: with 2, one outlier with a high γ cannot move a cell by tens of metres.
         """
         lin, zz, gg, sv = self._clean(rows, cols, z, gamma, sigma_v)
         q = (gg > tau_gamma) & (sv > 0.0)
@@ -231,19 +238,28 @@ class ElevationMap:
             self._base_var = self.variance.reshape(-1).copy()
             self._acc_w = np.zeros(self.elevation.size)
             self._acc_wz = np.zeros(self.elevation.size)
+            self._acc_n = np.zeros(self.elevation.size, dtype=np.int32)
         base, base_var = self._base, self._base_var
         acc_w, acc_wz = self._acc_w, self._acc_wz
         w = gg / (sv * sv)
         cells, inv = np.unique(lin, return_inverse=True)
         acc_w[cells] += np.bincount(inv, weights=w)
         acc_wz[cells] += np.bincount(inv, weights=w * zz)
+        self._acc_n[cells] += np.bincount(inv).astype(np.int32)
         gmax = np.zeros(cells.shape[0])
         np.maximum.at(gmax, inv, gg)
         W, S = acc_w[cells], acc_wz[cells]
         m, var_r = S / W, 1.0 / W
         b = base[cells].astype(np.float64)
         vb = base_var[cells].astype(np.float64)
-        changed = np.isnan(b) | (np.abs(m - b) > change_k * np.sqrt(np.where(np.isnan(vb), 0.0, vb) + var_r))
+        detected = np.isnan(b) | (np.abs(m - b) > change_k * np.sqrt(np.where(np.isnan(vb), 0.0, vb) + var_r))
+        # A detected change on too few points is held, not written: its evidence keeps accumulating
+        # and the next points either confirm it (reset) or dilute it back into agreement.
+        changed = detected & (self._acc_n[cells] >= min_reset_points)
+        keep = changed | ~detected
+        cells, m, var_r, b, vb, S, W, gmax, changed = (
+            a[keep] for a in (cells, m, var_r, b, vb, S, W, gmax, changed)
+        )
         info_b = np.where(changed, 0.0, 1.0 / np.where(changed, 1.0, vb))
         new = np.where(changed, m, (np.where(changed, 0.0, b) * info_b + S) / (info_b + W))
         new_var = np.where(changed, var_r, 1.0 / (info_b + W))
@@ -253,5 +269,6 @@ class ElevationMap:
         base_var[rc] = var_r[changed].astype(np.float32)
         acc_w[rc] = 0.0
         acc_wz[rc] = 0.0
+        self._acc_n[rc] = 0
         self.variance.reshape(-1)[cells] = new_var.astype(np.float32)
         return self._write(scan_id, cells, new, gmax)

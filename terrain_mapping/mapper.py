@@ -39,6 +39,7 @@ from terrain_mapping.elevation_map import ElevationMap, MapUpdates
 from terrain_mapping.errors import ConfigError, ConversionError
 from terrain_mapping.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
 from terrain_mapping.nested import NestedConfig, refine_nested
+from terrain_mapping.post_grid import nearest_post
 
 __all__ = ["MapperConfig", "ScanStats", "ScanResult", "TerrainMapper", "POINT_FIELDS"]
 
@@ -47,6 +48,7 @@ logger = logging.getLogger(__name__)
 POINT_FIELDS = ("x", "y", "z", "sigma_h", "sigma_v")
 _N = NestedConfig()
 
+FractionalLookup = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray, NDArray]]
 CellLookup = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray, NDArray, NDArray]]
 
 
@@ -85,6 +87,10 @@ class MapperConfig:
                                  low_exclusive=True)
     fuse_change_k: float = param(3.0, "fuse: change test threshold in standard deviations", low=0.0,
                                  low_exclusive=True)
+    fuse_min_reset_points: int = param(2, "fuse: points of evidence a cell needs before a change resets it",
+                                       low=1, high=1000)
+    fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
+                                        "preloaded map's local slope (needs a fractional cell lookup)")
     seed: int = param(0, "seed of the initialisation and of the window subsample", low=0)
 
     def __post_init__(self) -> None:
@@ -155,13 +161,23 @@ class TerrainMapper:
         ``cell_lookup(x, y) -> (rows, cols, inside)`` for map frame metres (normally
         ``PostGrid.cells_of_xy``); ``inside`` False marks points off the map.
     config : MapperConfig, optional
+    fractional_lookup : callable, optional
+        ``fractional_lookup(x, y) -> (rf, cf)``: fractional row and column of map-frame points, post
+        ``(r, c)`` at exactly ``(r, c)`` (normally ``PostGrid.fractional_cells_of_xy``). When given it is
+        used instead of ``cell_lookup`` (nearest post = rounded position, one geodesy call per scan),
+        and the ``fuse`` rule can correct each point for where it fell within its cell.
     """
 
     def __init__(self, elevation: NDArray[np.floating], cell_lookup: CellLookup,
-                 config: MapperConfig | None = None) -> None:
+                 config: MapperConfig | None = None, *,
+                 fractional_lookup: FractionalLookup | None = None) -> None:
         self.config = config or MapperConfig()
         self.map = ElevationMap(elevation, prior_sigma_m=self.config.prior_sigma_m)
         self._lookup = cell_lookup
+        self._frac_lookup = fractional_lookup
+        # The slope correction uses the preloaded surface: static, so one noisy update cannot bend it.
+        self._preload = np.array(elevation, dtype=np.float32, copy=True) if fractional_lookup else None
+        self._cur_frac: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
         self._warm: dict[int, GaussianMixtureModel] | None = None
         self._scans_since_cold = 0
@@ -180,8 +196,13 @@ class TerrainMapper:
         ok &= (sv >= 0.0) & (sv < self.config.sigma_v_max)
         xyz = np.column_stack((x[ok], y[ok], z[ok]))
         sv = sv[ok]
+        rf = cf = None
         if xyz.shape[0]:
-            rows, cols, inside = self._lookup(xyz[:, 0], xyz[:, 1])
+            if self._frac_lookup is not None:
+                rf, cf = (np.asarray(a, dtype=np.float64) for a in self._frac_lookup(xyz[:, 0], xyz[:, 1]))
+                rows, cols, inside = nearest_post(rf, cf, self.map.shape)
+            else:
+                rows, cols, inside = self._lookup(xyz[:, 0], xyz[:, 1])
             rows = np.asarray(rows, dtype=np.int64)
             cols = np.asarray(cols, dtype=np.int64)
             inside = np.asarray(inside, dtype=bool)
@@ -190,7 +211,31 @@ class TerrainMapper:
         else:
             rows = cols = np.empty(0, dtype=np.int64)
             inside = np.empty(0, dtype=bool)
+        self._cur_frac = (rf[inside], cf[inside]) if rf is not None else None
         return x.shape[0], xyz[inside], sv[inside], rows[inside], cols[inside]
+
+    def _post_heights(self, z: NDArray[np.float64], rows: NDArray[np.int64],
+                      cols: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Each point's height carried to its post along the preloaded map's local (bilinear) surface.
+
+        A point ~15 m from its post on a 30 % slope sits ~5 m above or below the post's height although
+        nothing changed; comparing it with the post is what makes ``replace`` flag unchanged slopes. The
+        correction is ``z − (preload(point) − preload(post))``; where a neighbour has no data, none.
+        """
+        if self._cur_frac is None or self._preload is None or z.size == 0:
+            return z
+        rf, cf = self._cur_frac
+        p = self._preload
+        nr, nc = p.shape
+        if nr < 2 or nc < 2:
+            return z
+        r0 = np.clip(np.floor(rf).astype(np.int64), 0, nr - 2)
+        c0 = np.clip(np.floor(cf).astype(np.int64), 0, nc - 2)
+        fr, fc = np.clip(rf - r0, 0.0, 1.0), np.clip(cf - c0, 0.0, 1.0)
+        at_point = (p[r0, c0] * (1 - fr) * (1 - fc) + p[r0 + 1, c0] * fr * (1 - fc)
+                    + p[r0, c0 + 1] * (1 - fr) * fc + p[r0 + 1, c0 + 1] * fr * fc)
+        offset = at_point - p[rows, cols]
+        return np.where(np.isfinite(offset), z - offset, z)
 
     def _push_window(self, scan_id: int, xyz: NDArray[np.float64]) -> None:
         cap = max(1, self.config.max_window_points // self.config.window_scans)
@@ -258,8 +303,11 @@ class TerrainMapper:
                         updates = self.map.apply_replace(scan_id, rows, cols, cur[:, 2], gamma,
                                                          tau_alt=cfg.tau_alt, tau_gamma=cfg.tau_gamma)
                     else:
-                        updates = self.map.apply_fuse(scan_id, rows, cols, cur[:, 2], gamma, sv,
-                                                      tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k)
+                        z_post = self._post_heights(cur[:, 2], rows, cols) if cfg.fuse_slope_correction \
+                            else cur[:, 2]
+                        updates = self.map.apply_fuse(scan_id, rows, cols, z_post, gamma, sv,
+                                                      tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k,
+                                                      min_reset_points=cfg.fuse_min_reset_points)
         elif cfg.method == "averaging":
             updates = averaging_update(self.map, scan_id, rows, cols, cur[:, 2], tau_alt=cfg.tau_alt)
         else:

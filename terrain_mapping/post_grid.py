@@ -134,13 +134,27 @@ class PostGrid:
         """Nearest post of geographic points; see :meth:`cells_of_xy` for the outputs."""
         lat_a = np.asarray(lat, dtype=np.float64)
         lon_a = np.asarray(lon, dtype=np.float64)
-        rf = np.rint((self.north_deg - lat_a) / self.dlat_deg)
-        cf = np.rint((lon_a - self.west_deg) / self.dlon_deg)
-        finite = np.isfinite(rf) & np.isfinite(cf)
-        inside = finite & (rf >= 0) & (rf < self.rows) & (cf >= 0) & (cf < self.cols)
-        rows = np.clip(np.where(finite, rf, 0), 0, self.rows - 1).astype(np.int64)
-        cols = np.clip(np.where(finite, cf, 0), 0, self.cols - 1).astype(np.int64)
-        return rows, cols, inside
+        return self.nearest_cells(
+            (self.north_deg - lat_a) / self.dlat_deg, (lon_a - self.west_deg) / self.dlon_deg
+        )
+
+    def nearest_cells(
+        self, rf: ArrayLike, cf: ArrayLike
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+        """Nearest post of fractional (row, col) positions; see :meth:`cells_of_xy` for the outputs."""
+        return nearest_post(rf, cf, self.shape)
+
+    def fractional_cells_of_xy(
+        self, x: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Fractional (row, col) of map-frame points: post (r, c) sits at exactly (r, c).
+
+        One vectorised pyproj call; :meth:`nearest_cells` of the result equals :meth:`cells_of_xy`.
+        """
+        lat, lon, _ = self.frame.to_geodetic(x, y)
+        return (self.north_deg - np.asarray(lat)) / self.dlat_deg, (
+            np.asarray(lon) - self.west_deg
+        ) / self.dlon_deg
 
     def cells_of_xy(
         self, x: ArrayLike, y: ArrayLike
@@ -181,6 +195,22 @@ class PostGrid:
             rows=i_n - i_s + 1,
             cols=i_e - i_w + 1,
         )
+
+
+def nearest_post(
+    rf: ArrayLike, cf: ArrayLike, shape: tuple[int, int]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    """Nearest post of fractional (row, col) positions on a ``shape`` grid.
+
+    Returns rows, cols (int64, clipped to valid indices) and inside (False off the grid or non-finite).
+    """
+    r = np.rint(np.asarray(rf, dtype=np.float64))
+    c = np.rint(np.asarray(cf, dtype=np.float64))
+    finite = np.isfinite(r) & np.isfinite(c)
+    inside = finite & (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+    rows = np.clip(np.where(finite, r, 0), 0, shape[0] - 1).astype(np.int64)
+    cols = np.clip(np.where(finite, c, 0), 0, shape[1] - 1).astype(np.int64)
+    return rows, cols, inside
 
 
 def _centre_hull_lonlat(dem: DemRaster) -> tuple[float, float, float, float]:

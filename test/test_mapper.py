@@ -191,3 +191,51 @@ def test_resident_memory_stays_flat_over_many_scans() -> None:
     after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert (after - before) < 20 * 1024  # kB
     assert len(mapper._window) == 4
+
+
+def fractional_lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The fractional (row, col) matching ``lookup``: post (r, c) centred at ((c + 0.5) CELL, ...)."""
+    return (SHAPE[0] * CELL - np.asarray(y)) / CELL - 0.5, np.asarray(x) / CELL - 0.5
+
+
+def exact_scan(seed: int, n: int = 400) -> np.ndarray:
+    """Points exactly on the (unchanged) surface, anywhere within their cells, small σ_v."""
+    rng = np.random.default_rng(seed)
+    pts = np.zeros(n, dtype=[(f, np.float32) for f in POINT_FIELDS])
+    x, y = rng.uniform(30.0, 2970.0, n), rng.uniform(30.0, 1170.0, n)
+    pts["x"], pts["y"], pts["z"], pts["sigma_h"], pts["sigma_v"] = x, y, surface(x, y), 17.0, 2.0
+    return pts
+
+
+def test_the_fractional_lookup_picks_the_same_cells_as_the_cell_lookup() -> None:
+    pts = exact_scan(0)
+    a = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse")).process_scan(0, pts)
+    b = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
+                      fractional_lookup=fractional_lookup).process_scan(0, pts)
+    assert a.stats.points_filtered == b.stats.points_filtered == 400
+
+
+@pytest.mark.parametrize("correct", [True, False])
+def test_fuse_slope_correction_keeps_an_unchanged_sloping_map_in_place(correct: bool) -> None:
+    # Exact points off their posts on a slope differ from the post height by up to ~2 m; carried to
+    # the post along the preloaded surface they agree with it, so fusion leaves the map where it was.
+    cfg = MapperConfig(update_rule="fuse", fuse_slope_correction=correct)
+    mapper = TerrainMapper(preload(), lookup, cfg, fractional_lookup=fractional_lookup)
+    before = mapper.map.elevation.copy()
+    for k in range(6):
+        mapper.process_scan(k, exact_scan(k))
+    moved = np.abs(mapper.map.elevation - before)
+    if correct:
+        assert moved.max() < 0.1
+    else:
+        assert moved.max() > 0.3
+
+
+def test_fuse_holds_a_change_seen_by_one_point_until_a_second_confirms_it() -> None:
+    from terrain_mapping.elevation_map import ElevationMap
+
+    emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
+    up = emap.apply_fuse(0, [0], [0], [160.0], [0.99], [3.0], min_reset_points=2)
+    assert len(up) == 0 and emap.elevation[0, 0] == 100.0
+    up = emap.apply_fuse(1, [0], [0], [158.0], [0.99], [3.0], min_reset_points=2)
+    assert len(up) == 1 and emap.elevation[0, 0] == pytest.approx(159.0, abs=0.01)
