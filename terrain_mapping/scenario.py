@@ -78,6 +78,13 @@ class Scenario:
     def with_overrides(self, **sections: Mapping[str, Any]) -> Scenario:
         """A copy with some section keys replaced, e.g. ``mapper={"update_rule": "fuse"}``."""
         data = self.resolved()
+        new_seed = sections.get("seed")
+        if new_seed is not None and new_seed != self.seed:
+            # The sections' seeds were resolved from the top-level seed unless a file set them apart:
+            # follow the new top-level seed wherever they still equal the old one.
+            for name in ("radar", "mapper"):
+                if data[name]["seed"] == self.seed and "seed" not in dict(sections.get(name) or {}):
+                    data[name]["seed"] = new_seed
         for key, value in sections.items():
             if isinstance(data.get(key), dict) and isinstance(value, Mapping):
                 data[key].update(value)
