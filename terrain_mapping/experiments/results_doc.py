@@ -163,9 +163,10 @@ def _table6(s: Mapping[str, Any]) -> str:
         f"fuse rule keeps the unchanged terrain intact (RMSE {_m(c1f, 'rmse_after_m'):.2f} m, false-update "
         f"rate {100 * _m(c1f, 'false_update_rate'):.1f} %) and repairs the changes "
         + ("better" if better else "no better")
-        + f" ({_m(c1f, 'changed_rmse_after_m'):.1f} m). Both rules end Case 1 with a similar maximum error "
-        f"({_m(c1, 'max_abs_error_after_m'):.0f} and {_m(c1f, 'max_abs_error_after_m'):.0f} m): a single "
-        "outlier point in a cell seen once passes the replace gate and fuse's 3σ change test alike. "
+        + f" ({_m(c1f, 'changed_rmse_after_m'):.1f} m). The maximum error after Case 1 is "
+        f"{_m(c1, 'max_abs_error_after_m'):.0f} m with replace and {_m(c1f, 'max_abs_error_after_m'):.0f} m "
+        "with fuse: a single outlier point passes the replace gate, while fuse holds a change seen by one "
+        "point until a second confirms it. "
         "Without uncertainty replace repairs the changes well (changed-cell RMSE "
         f"{_m(c2, 'changed_rmse_after_m'):.1f} m) but still makes {100 * _m(c2, 'false_update_rate'):.0f} % "
         f"false updates and a worse map overall ({_m(c2, 'rmse_after_m'):.2f} m vs "
@@ -232,13 +233,15 @@ def _table7(s: Mapping[str, Any]) -> str:
         f"{_m(tr[('smooth', 'fuse')], 'rmse_after_m'):.2f} "
         f"and {_m(jf, 'rmse_after_m'):.2f} m) while cutting their changed-cell error by "
         f"{cut(tr[('moderate', 'fuse')]):.0f}, {cut(tr[('smooth', 'fuse')]):.0f} and {cut(jf):.0f} %, but "
-        f"fails on the synthetic rough terrain (RMSE {_m(rf, 'rmse_after_m'):.1f} m, false-update rate "
+        f"does worst on the synthetic rough terrain (RMSE {_m(rf, 'rmse_after_m'):.1f} m, false-update rate "
         f"{100 * _m(rf, 'false_update_rate'):.0f} %, changed-cell RMSE "
         f"{_m(rf, 'changed_rmse_before_m'):.1f} → {_m(rf, 'changed_rmse_after_m'):.1f} m). There "
         f"neighbouring posts differ by {r['rough']['post_step_median_m']:.0f} m (median; Jacksboro "
         f"{j['post_step_median_m']:.1f} m, smooth {r['smooth']['post_step_median_m']:.1f} m), so the mean of "
-        "the points scattered over a cell is biased against the post height and the change test reads the "
-        "bias as a change: the cell-value-per-post model, not the GMM, is what fails on rough terrain.",
+        "the points scattered over a cell is biased against the post height; fuse carries each point to its "
+        "post along the preload's bilinear slope, which removes most but not all of that bias where the "
+        "terrain curves within a cell: the cell-value-per-post model, not the GMM, is what limits rough "
+        "terrain.",
     ]
     return " ".join(parts)
 
