@@ -56,6 +56,7 @@ $(STAMPS)/build: $(STAMPS)/venv $(MSG_SOURCES) setup.py setup.cfg package.xml co
 build: $(STAMPS)/build
 
 test: $(STAMPS)/build
+	@$(BIN)/ruff check --quiet . && echo "ruff: all checks passed"
 	@# pytest exits 5 when it collected nothing: a suite that ran no test has failed.
 	@rc=0; $(ROS_ENV) $(BIN)/python -m pytest -q test $(PYTEST_ARGS) || rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "error: no tests ran" >&2; exit 1; fi; exit $$rc

@@ -21,7 +21,8 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(40 + os.getpid() % 50))
+# 120-219: away from the test suite's 1-100, so a benchmark and a test run on one machine never meet.
+os.environ.setdefault("ROS_DOMAIN_ID", str(120 + os.getpid() % 100))
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402

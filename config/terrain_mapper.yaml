@@ -33,4 +33,8 @@ terrain_mapper:
     mapper.kmeans_k: 3  # k of the K-means baseline; allowed [1, 50]
     mapper.prior_sigma_m: 2.0  # fuse: 1-sigma error of the preloaded heights, metres; allowed (0, inf]
     mapper.fuse_change_k: 3.0  # fuse: change test threshold in standard deviations; allowed (0, inf]
+    mapper.fuse_min_reset_points: 2  # fuse: points of evidence a cell needs before a change resets it; allowed [1, 1000]
+    mapper.fuse_slope_correction: true  # fuse: move each point's height to its post along the preloaded map's local slope (needs a fractional cell lookup); allowed true or false
+    mapper.z_min_m: -500.0  # lowest plausible point height, metres MSL (Dead Sea -430 m); allowed [-12000, 10000]
+    mapper.z_max_m: 9000.0  # highest plausible point height, metres MSL (Everest 8849 m); allowed [-12000, 100000]
     mapper.seed: 0  # seed of the initialisation and of the window subsample; allowed [0, inf]

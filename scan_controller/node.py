@@ -13,7 +13,7 @@ import sys
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
 
-from scan_controller.policy import ControllerConfig, make_policy
+from scan_controller.policy import AzimuthDecision, ControllerConfig, make_policy
 from scan_controller.stats_input import controller_input
 from terrain_mapping.errors import TerrainMappingError
 from terrain_mapping.recorder import qos_for_topic
@@ -60,8 +60,12 @@ class ScanControllerNode(Node):
                 )
             )
         except TerrainMappingError as exc:
-            self.get_logger().warning(f"skipping stats of scan {stats.scan_id}: {exc}")
-            return
+            # Answer with a hold: a lockstep radar waits for a command after every scan, and a
+            # malformed stats message must not stall the loop until its timeout.
+            self.get_logger().warning(f"stats of scan {stats.scan_id} unusable ({exc}); holding the limit")
+            decision = AzimuthDecision(
+                applies_from_scan=int(stats.scan_id) + 1, limit_deg=float(self.policy.limit_deg), rule="hold"
+            )
         cmd = AzimuthCommand()
         cmd.header = stats.header
         cmd.applies_from_scan = int(decision.applies_from_scan)

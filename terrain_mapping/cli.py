@@ -73,7 +73,12 @@ def _print_summary(metrics: dict[str, Any], out: Path, wall_s: float, sim_s: flo
             print(f"  {out / name}")
 
 
-def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> dict[str, Any]:
+#: Exit code of a run stopped by Ctrl-C (128 + SIGINT), as for any interrupted command.
+EXIT_INTERRUPTED = 130
+
+
+def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[str, Any], bool]:
+    """Run ``scenario`` and write its outputs; returns (metrics, whether Ctrl-C cut the run short)."""
     from terrain_mapping.closed_loop import build_world, run_closed_loop
     from terrain_mapping.run_report import write_run_outputs
 
@@ -89,6 +94,7 @@ def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> dict[str, Any
     bar = ProgressBar("scans", scenario.scans)
     t0 = time.monotonic()
     info: dict[str, Any] = {"layout": "no ROS" if no_ros else ("processes" if processes else "one process")}
+    interrupted = False
     try:
         if no_ros:
             record = run_closed_loop(scenario, world, progress=bar)
@@ -104,6 +110,7 @@ def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> dict[str, Any
                 interrupted=run.interrupted,
                 scans_dropped=run.scans_dropped,
             )
+            interrupted = run.interrupted
             if run.interrupted:
                 print(
                     f"\ninterrupted: the bag {run.bag_dir} is closed and holds "
@@ -117,14 +124,36 @@ def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> dict[str, Any
     metrics = write_run_outputs(out, scenario, world.terrain, record, extra=info)
     sim_s = len(record.scans) * scenario.radar.scan_period_s
     _print_summary(metrics, out, wall, sim_s)
-    return metrics
+    return metrics, interrupted
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from terrain_mapping.closed_loop import build_world
+    from terrain_mapping.replay import replay_bag
+    from terrain_mapping.report import summary_table
+    from terrain_mapping.run_report import write_run_outputs
     from terrain_mapping.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
-    _run(scenario, Path(args.out), processes=args.processes, no_ros=False)
+    out = Path(args.out)
+    paper, interrupted = _run(scenario, out, processes=args.processes, no_ros=False)
+    if interrupted:
+        return EXIT_INTERRUPTED
+    if args.no_compare:
+        return 0
+    # The same recorded scans through our `fuse` rule, for comparison with the paper's `replace`.
+    other = "fuse" if scenario.mapper.update_rule == "replace" else "replace"
+    alt = scenario.with_overrides(mapper={"update_rule": other})
+    world = build_world(alt)
+    record = replay_bag(out / "bag", alt, world=world)
+    alt_out = out / f"replay_{other}"
+    metrics = write_run_outputs(
+        alt_out, alt, world.terrain, record, extra={"layout": "replay", "bag": str(out / "bag")}
+    )
+    print(f"\nthe same scans replayed from the bag with update_rule={other} (outputs in {alt_out}/):\n")
+    paper["method"] = f"{paper['method']} ({scenario.mapper.update_rule})"
+    metrics["method"] = f"{metrics['method']} ({other})"
+    print(summary_table([paper, metrics]))
     return 0
 
 
@@ -132,8 +161,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from terrain_mapping.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
-    _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
-    return 0
+    _, interrupted = _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
+    return EXIT_INTERRUPTED if interrupted else 0
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -200,6 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="out/demo", help="output directory (default: out/demo)")
     p.add_argument("--processes", action="store_true", help="run each node in its own OS process")
+    p.add_argument(
+        "--no-compare",
+        action="store_true",
+        help="skip replaying the bag with the other update rule for comparison",
+    )
     add_sets(p)
     p.set_defaults(func=_cmd_demo)
 
@@ -238,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("terrain-mapping: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -188,7 +188,15 @@ def _run_in_process(scenario, world, out_dir, bag_dir, scans, custom, progress, 
             return "radar_sim gave up waiting for a command (see the log above)" if radar.failed else None
 
         if realtime:
-            _spin_realtime(executor, recorder, radar, mapper_node, scans, progress, timeout_s)
+            _spin_realtime(
+                executor,
+                scans,
+                progress,
+                timeout_s,
+                alive,
+                published=lambda: radar.next_scan,
+                answered=lambda: recorder.counts["/terrain/stats"] + mapper_node.scans_dropped,
+            )
         else:
             _spin_until_done(executor, recorder, scans, progress, timeout_s, alive)
         mapper_node.publish_elevation()
@@ -209,21 +217,36 @@ def _run_in_process(scenario, world, out_dir, bag_dir, scans, custom, progress, 
     return interrupted, dict(recorder.counts) if recorder else {}, dropped
 
 
-def _spin_realtime(executor, recorder, radar, mapper_node, scans, progress, timeout_s) -> None:
-    """Spin until the radar has published ``scans`` scans and the mapper has answered the last it got."""
+def _spin_realtime(
+    executor,
+    scans: int,
+    progress: ProgressFn | None,
+    timeout_s: float,
+    alive: Callable[[], str | None],
+    *,
+    published: Callable[[], int],
+    answered: Callable[[], int],
+    settle_s: float = 1.0,
+) -> None:
+    """Spin until ``published()`` reaches ``scans`` and every scan is ``answered()`` (stats or dropped).
+
+    A realtime mapper may drop scans, and in a realtime run no scan waits for its command, so the run
+    cannot wait for a stats message or a command per scan as lockstep does: it ends ``settle_s`` after
+    the radar's last scan at the latest.
+    """
     deadline = time.monotonic() + timeout_s
     settle_until = None
     while True:
         executor.spin_once(timeout_sec=0.02)
         if progress is not None:
-            progress(min(radar.next_scan, scans), scans)
-        if radar.done and settle_until is None:
-            settle_until = time.monotonic() + 1.0
-        if settle_until is not None and (
-            time.monotonic() > settle_until
-            or recorder.counts["/terrain/stats"] + mapper_node.scans_dropped >= scans
-        ):
+            progress(min(published(), scans), scans)
+        if published() >= scans and settle_until is None:
+            settle_until = time.monotonic() + settle_s
+        if settle_until is not None and (time.monotonic() > settle_until or answered() >= scans):
             return
+        problem = alive()
+        if problem:
+            raise GraphError(problem)
         if time.monotonic() > deadline:
             raise GraphError(f"the realtime run did not finish within {timeout_s:.0f} s")
 
@@ -305,6 +328,7 @@ def _run_processes(scenario, world, out_dir, bag_dir, scans, custom, progress, t
     children: dict[str, subprocess.Popen] = {}
     logs = {}
     interrupted = False
+    dropped = 0
     try:
         env = dict(os.environ)
         for name, module in _MODULES.items():
@@ -327,7 +351,22 @@ def _run_processes(scenario, world, out_dir, bag_dir, scans, custom, progress, t
                     )
             return None
 
-        _spin_until_done(executor, recorder, scans, progress, timeout_s, alive)
+        if scenario.mode == "realtime":
+            # The mapper runs in another process: the scans it never answered are counted from the
+            # recording (a scan the radar published with no stats for it was dropped).
+            _spin_realtime(
+                executor,
+                scans,
+                progress,
+                timeout_s,
+                alive,
+                published=lambda: recorder.counts["/radar/scan"],
+                answered=lambda: recorder.counts["/terrain/stats"],
+                settle_s=2.0,
+            )
+            dropped = max(0, recorder.counts["/radar/scan"] - recorder.counts["/terrain/stats"])
+        else:
+            _spin_until_done(executor, recorder, scans, progress, timeout_s, alive)
     except (KeyboardInterrupt, ExternalShutdownException):
         interrupted = True
     finally:
@@ -338,4 +377,4 @@ def _run_processes(scenario, world, out_dir, bag_dir, scans, custom, progress, t
         executor.shutdown()
         rec_node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return interrupted, dict(recorder.counts), 0
+    return interrupted, dict(recorder.counts), dropped

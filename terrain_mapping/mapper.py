@@ -91,6 +91,10 @@ class MapperConfig:
                                        low=1, high=1000)
     fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
                                         "preloaded map's local slope (needs a fractional cell lookup)")
+    z_min_m: float = param(-500.0, "lowest plausible point height, metres MSL (Dead Sea -430 m)",
+                           low=-12000.0, high=10000.0)
+    z_max_m: float = param(9000.0, "highest plausible point height, metres MSL (Everest 8849 m)",
+                           low=-12000.0, high=100000.0)
     seed: int = param(0, "seed of the initialisation and of the window subsample", low=0)
 
     def __post_init__(self) -> None:
@@ -194,6 +198,8 @@ class TerrainMapper:
         x, y, z, sh, sv = _columns(points)
         ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(sh) & np.isfinite(sv)
         ok &= (sv >= 0.0) & (sv < self.config.sigma_v_max)
+        # A finite but impossible height (a corrupt return, 1e30) must not reach the map either.
+        ok &= (z >= self.config.z_min_m) & (z <= self.config.z_max_m)
         xyz = np.column_stack((x[ok], y[ok], z[ok]))
         sv = sv[ok]
         rf = cf = None

@@ -179,7 +179,10 @@ class TerrainMapperNode(Node):
             )
         dem = load_terrain(source, seed=self.node_config.terrain_seed)
         grid, preload = resample_to_posts(dem, spacing_arcsec=self.node_config.spacing_arcsec)
-        return TerrainMapper(preload, grid.cells_of_xy, config), grid
+        mapper = TerrainMapper(
+            preload, grid.cells_of_xy, config, fractional_lookup=grid.fractional_cells_of_xy
+        )
+        return mapper, grid
 
     # -- scans ------------------------------------------------------------------------------------
     def _on_scan(self, msg: RadarScan) -> None:
@@ -193,10 +196,9 @@ class TerrainMapperNode(Node):
         except TerrainMappingError as exc:
             self.scans_skipped += 1
             self.get_logger().warning(f"skipping scan {msg.scan_id}: {exc}")
+            self._note_received(int(msg.scan_id))  # skipped, not dropped: it did arrive
             return
-        if self._last_scan_id is not None and msg.scan_id > self._last_scan_id + 1:
-            self.scans_dropped += int(msg.scan_id - self._last_scan_id - 1)
-        self._last_scan_id = int(msg.scan_id)
+        self._note_received(int(msg.scan_id))
         self.scans_processed += 1
         self._stats_pub.publish(stats_msg(result, msg.header, self.mapper.config.update_rule))
         self._updates_pub.publish(updates_msg(result, msg.header))
@@ -205,8 +207,16 @@ class TerrainMapperNode(Node):
         if len(result.updates):
             self._dirty = True
 
+    def _note_received(self, scan_id: int) -> None:
+        """Count the scans lost before this one (a gap in the ids: the queue overflowed in realtime)."""
+        if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
+            self.scans_dropped += scan_id - self._last_scan_id - 1
+        self._last_scan_id = scan_id
+
     def _note_footprint(self, points: np.ndarray) -> None:
+        # Only points the mapper can use can change cells: the region follows them, not the far beams.
         ok = np.isfinite(points["x"]) & np.isfinite(points["y"])
+        ok &= points["sigma_v"] < self.mapper.config.sigma_v_max
         if not ok.any():
             return
         rows, cols, inside = self.grid.cells_of_xy(points["x"][ok], points["y"][ok])

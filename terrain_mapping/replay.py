@@ -34,7 +34,10 @@ def scenario_from_bag(bag: str | Path) -> Scenario:
     try:
         custom = {}
         for r in getattr(reader, "readers", []):
-            meta = getattr(r, "metadata", None)
+            # rosbags 0.11: the parsed metadata.yaml (custom_data included) is held by the rosbag2
+            # directory reader behind the Reader facade, as ``storage.metadata``.
+            storage = getattr(r, "storage", r)
+            meta = getattr(storage, "metadata", None)
             custom.update(getattr(meta, "custom", None) or {})
     finally:
         reader.close()

@@ -81,4 +81,11 @@ def declare_config(
     try:
         return cls(**values)
     except ConfigError as exc:
-        raise ConfigError(f"node {node.get_name()!r}: {exc} (ROS parameter prefix {prefix!r})") from exc
+        # Name the ROS parameter (prefix + field), which is what the user set, not the dataclass field.
+        text = str(exc)
+        for spec in field_specs(cls):
+            if f"{cls.__name__}.{spec.name} " in text or f"{cls.__name__}.{spec.name}=" in text:
+                raise ConfigError(
+                    f"parameter {prefix + spec.name!r} of node {node.get_name()!r}: {text}"
+                ) from exc
+        raise ConfigError(f"node {node.get_name()!r}: {text} (ROS parameter prefix {prefix!r})") from exc

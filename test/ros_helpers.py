@@ -20,8 +20,11 @@ def private_ros() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
     try:
         yield context, executor
     finally:
+        # Collect the nodes first: Executor.shutdown() empties its node list, and a node left alive
+        # would keep publishing its latched topics into later tests.
+        nodes = list(executor.get_nodes())
         executor.shutdown()
-        for node in list(executor.get_nodes()):
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
 

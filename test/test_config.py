@@ -53,6 +53,6 @@ def test_whole_floats_are_accepted_for_int_fields():
 
 
 def test_unknown_yaml_keys_are_refused_by_name():
-    with pytest.raises(ConfigError, match="unknown key.*tau_gama"):
+    with pytest.raises(ConfigError, match=r"unknown key.*tau_gama"):
         from_mapping(Example, {"tau_gama": 0.8}, where="mapper")
     assert from_mapping(Example, {"tau_alt": 1.0}).tau_alt == 1.0

@@ -142,8 +142,17 @@ def test_elevation_grid_round_trips_layers_and_georeference():
     elev[2, 3] = np.nan
     layers = {"elevation": elev, "update_count": np.arange(77, dtype=np.float32).reshape(7, 11)}
     georef = GridGeoReference(
-        north_deg=36.4, west_deg=-84.4, dlat_deg=1 / 3600, dlon_deg=1 / 3600, crs_wkt="EPSG:4326",
-        row_offset=5, col_offset=9, full_rows=100, full_cols=200, origin_lat_deg=36.3, origin_lon_deg=-84.25,
+        north_deg=36.4,
+        west_deg=-84.4,
+        dlat_deg=1 / 3600,
+        dlon_deg=1 / 3600,
+        crs_wkt="EPSG:4326",
+        row_offset=5,
+        col_offset=9,
+        full_rows=100,
+        full_cols=200,
+        origin_lat_deg=36.3,
+        origin_lon_deg=-84.25,
     )
     msg = layers_to_elevation_grid(layers, georef)
     back, georef_back = elevation_grid_to_layers(msg)
@@ -151,7 +160,7 @@ def test_elevation_grid_round_trips_layers_and_georeference():
     np.testing.assert_array_equal(back["elevation"], elev)
     np.testing.assert_array_equal(back["update_count"], layers["update_count"])
     assert georef_back == georef
-    a, b, c, d, e, f = msg.geo_transform
+    a, _b, c, _d, e, f = msg.geo_transform
     # The affine maps the centre of cell (0, 0) onto the north-west post.
     assert c + a / 2 == pytest.approx(-84.4) and f + e / 2 == pytest.approx(36.4)
 

@@ -239,3 +239,13 @@ def test_fuse_holds_a_change_seen_by_one_point_until_a_second_confirms_it() -> N
     assert len(up) == 0 and emap.elevation[0, 0] == 100.0
     up = emap.apply_fuse(1, [0], [0], [158.0], [0.99], [3.0], min_reset_points=2)
     assert len(up) == 1 and emap.elevation[0, 0] == pytest.approx(159.0, abs=0.01)
+
+
+def test_finite_but_impossible_heights_never_reach_the_map() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    pts = scan(0, change=30.0)
+    pts["z"][:50] = 1e30
+    pts["z"][50:60] = -1e6
+    res = mapper.process_scan(0, pts)
+    assert res.stats.points_filtered == int((pts["sigma_v"][60:] < 17.0).sum())
+    assert np.nanmax(mapper.map.elevation) < 1000.0 and np.nanmin(mapper.map.elevation) > 0.0

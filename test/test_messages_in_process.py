@@ -37,15 +37,29 @@ def _radar_scan() -> RadarScan:
 
 
 def _samples():
-    stats = MapperStats(scan_id=7, k_global=4, k_final=6, nested_adopted=True, gamma_max_mean=0.9, method="gmm")
-    update = GridUpdate(scan_id=7, rows=[1, 2], cols=[3, 4], old_elevation_m=[1.0, 2.0],
-                        new_elevation_m=[5.0, 6.0], gamma_max=[0.9, 0.95])
+    stats = MapperStats(
+        scan_id=7, k_global=4, k_final=6, nested_adopted=True, gamma_max_mean=0.9, method="gmm"
+    )
+    update = GridUpdate(
+        scan_id=7,
+        rows=[1, 2],
+        cols=[3, 4],
+        old_elevation_m=[1.0, 2.0],
+        new_elevation_m=[5.0, 6.0],
+        gamma_max=[0.9, 0.95],
+    )
     grid = layers_to_elevation_grid(
         {"elevation": np.full((2, 3), 250.0, np.float32), "update_count": np.zeros((2, 3), np.float32)},
         GridGeoReference(north_deg=36.4, west_deg=-84.4, dlat_deg=1 / 3600, dlon_deg=1 / 3600),
     )
     command = AzimuthCommand(applies_from_scan=8, azimuth_limit_deg=3.0, rule="increase")
-    return {"/t/scan": _radar_scan(), "/t/stats": stats, "/t/update": update, "/t/grid": grid, "/t/cmd": command}
+    return {
+        "/t/scan": _radar_scan(),
+        "/t/stats": stats,
+        "/t/update": update,
+        "/t/grid": grid,
+        "/t/cmd": command,
+    }
 
 
 def test_every_custom_message_type_crosses_between_two_nodes():

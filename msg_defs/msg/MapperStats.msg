@@ -2,7 +2,7 @@
 
 std_msgs/Header header              # stamp = the scan's stamp, frame_id = "map"
 uint32 scan_id                      # scan this refers to
-uint32 points_raw                   # points in the scan as received (finite ones), count
+uint32 points_raw                   # points in the scan as received (non-finite ones included), count
 uint32 points_filtered              # points kept by the sigma_v filter and inside the map, count
 uint32 points_window                # points in the sliding window the model was fitted on, count
 uint8 k_global                      # components of the global (BIC-selected) GMM; 0 if no model
