@@ -9,10 +9,12 @@ neither high nor low.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 from scan_controller.policy import ControllerInput
 
-__all__ = ["controller_input", "gamma_is_valid"]
+__all__ = ["controller_input", "controller_input_from_stats", "gamma_is_valid"]
 
 
 def gamma_is_valid(method: str, points_filtered: int, k_final: int) -> bool:
@@ -35,4 +37,16 @@ def controller_input(
         scan_id=int(scan_id),
         mean_gamma_max=float(gamma_max_mean) if valid else math.nan,
         cells_updated=int(cells_updated),
+    )
+
+
+def controller_input_from_stats(scan_id: int, stats: Mapping[str, Any]) -> ControllerInput:
+    """:func:`controller_input` from a stats mapping keyed like MapperStats (method, points_filtered, …)."""
+    return controller_input(
+        scan_id,
+        method=str(stats["method"]),
+        points_filtered=int(stats["points_filtered"]),
+        k_final=int(stats["k_final"]),
+        gamma_max_mean=float(stats["gamma_max_mean"]),
+        cells_updated=int(stats["cells_updated"]),
     )

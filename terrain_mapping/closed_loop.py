@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from radar_sim.radar import RadarModel
 from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
 from scan_controller.policy import make_policy
-from scan_controller.stats_input import controller_input
+from scan_controller.stats_input import controller_input_from_stats
 from terrain_mapping.mapper import TerrainMapper
-from terrain_mapping.run_record import RunRecord, ScanLog, UpdateBlock, observed_cells, stats_from_core
+from terrain_mapping.run_record import RunRecord, ScanLog, stats_from_core
 from terrain_mapping.scenario import Scenario
 
 __all__ = ["World", "build_world", "run_closed_loop"]
@@ -41,8 +41,12 @@ def build_world(scenario: Scenario, terrain: ScenarioTerrain | None = None) -> W
     """Terrain, radar and mapper of ``scenario`` (pass ``terrain`` to reuse an already built one)."""
     terrain = terrain or build_scenario_terrain(scenario.terrain, scenario.flight)
     radar = RadarModel(terrain.truth, terrain.flight, scenario.radar)
-    mapper = TerrainMapper(terrain.preload, terrain.grid.cells_of_xy, scenario.mapper,
-                           fractional_lookup=terrain.grid.fractional_cells_of_xy)
+    mapper = TerrainMapper(
+        terrain.preload,
+        terrain.grid.cells_of_xy,
+        scenario.mapper,
+        fractional_lookup=terrain.grid.fractional_cells_of_xy,
+    )
     return World(terrain=terrain, radar=radar, mapper=mapper)
 
 
@@ -70,23 +74,13 @@ def run_closed_loop(
         scan = world.radar.scan(k, limit)
         result = world.mapper.process_scan(k, scan.points)
         stats = stats_from_core(result.stats, rule)
-        record.scans.append(
-            ScanLog(k, scan.stamp_s, scan.azimuth_limit_deg, scan.look_azimuth_deg, scan.platform_xyz, stats)
+        entry = ScanLog(
+            k, scan.stamp_s, scan.azimuth_limit_deg, scan.look_azimuth_deg, scan.platform_xyz, stats
         )
-        record.add_observed(observed_cells(scan.points, world.grid.cells_of_xy, scenario.mapper.sigma_v_max))
-        u = result.updates
-        if len(u):
-            record.updates.append(UpdateBlock(k, u.rows, u.cols, u.old, u.new, u.gamma))
-        decision = policy.step(
-            controller_input(
-                k,
-                method=stats["method"],
-                points_filtered=stats["points_filtered"],
-                k_final=stats["k_final"],
-                gamma_max_mean=stats["gamma_max_mean"],
-                cells_updated=stats["cells_updated"],
-            )
+        record.add_scan(
+            entry, scan.points, result.updates, world.grid.cells_of_xy, scenario.mapper.sigma_v_max
         )
+        decision = policy.step(controller_input_from_stats(k, stats))
         limit = decision.limit_deg
         if progress is not None:
             progress(k + 1, scenario.scans)

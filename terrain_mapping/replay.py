@@ -15,12 +15,12 @@ from pathlib import Path
 import yaml
 
 from scan_controller.policy import make_policy
-from scan_controller.stats_input import controller_input
+from scan_controller.stats_input import controller_input_from_stats
 from terrain_mapping.bag_types import open_bag
 from terrain_mapping.closed_loop import World, build_world
 from terrain_mapping.conversions import radar_points_from_cloud
 from terrain_mapping.errors import BagError, TerrainMappingError
-from terrain_mapping.run_record import RunRecord, ScanLog, UpdateBlock, observed_cells, stats_from_core
+from terrain_mapping.run_record import RunRecord, ScanLog, stats_from_core
 from terrain_mapping.scenario import Scenario, scenario_from_mapping
 
 __all__ = ["replay_bag", "scenario_from_bag"]
@@ -83,23 +83,11 @@ def replay_bag(
                 float(msg.platform_position.z),
             )
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            record.scans.append(
-                ScanLog(k, stamp, float(msg.azimuth_limit_deg), float(msg.look_azimuth_deg), pos, stats)
+            entry = ScanLog(k, stamp, float(msg.azimuth_limit_deg), float(msg.look_azimuth_deg), pos, stats)
+            record.add_scan(
+                entry, points, result.updates, world.grid.cells_of_xy, scenario.mapper.sigma_v_max
             )
-            record.add_observed(observed_cells(points, world.grid.cells_of_xy, scenario.mapper.sigma_v_max))
-            u = result.updates
-            if len(u):
-                record.updates.append(UpdateBlock(k, u.rows, u.cols, u.old, u.new, u.gamma))
-            policy.step(
-                controller_input(
-                    k,
-                    method=stats["method"],
-                    points_filtered=stats["points_filtered"],
-                    k_final=stats["k_final"],
-                    gamma_max_mean=stats["gamma_max_mean"],
-                    cells_updated=stats["cells_updated"],
-                )
-            )
+            policy.step(controller_input_from_stats(k, stats))
             if progress is not None:
                 progress(i, total)
     finally:

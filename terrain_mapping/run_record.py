@@ -101,6 +101,20 @@ class RunRecord:
         if cells.size:
             self.observed[cells[:, 0], cells[:, 1]] = True
 
+    def add_scan(
+        self, log: ScanLog, points: NDArray[np.void], updates: Any, lookup: CellLookup, sigma_v_max: float
+    ) -> None:
+        """Record one processed scan: its log, the cells its filtered points observed, its updates.
+
+        ``updates`` is the mapper's :class:`~terrain_mapping.elevation_map.MapUpdates` of the scan.
+        """
+        self.scans.append(log)
+        self.add_observed(observed_cells(points, lookup, sigma_v_max))
+        if len(updates):
+            self.updates.append(
+                UpdateBlock(log.scan_id, updates.rows, updates.cols, updates.old, updates.new, updates.gamma)
+            )
+
     @property
     def method(self) -> str:
         return str(self.scans[0].stats["method"]) if self.scans else "gmm"
