@@ -74,13 +74,21 @@ def _prepare_bag_dir(out_dir: Path) -> Path:
     return bag_dir
 
 
+#: Topics with one message per scan in lockstep; the run is over when the recorder holds all of them.
+#: (Waiting for the stats and commands alone could close the bag while the last scan's /radar/points,
+#: a bigger message on another writer, is still in flight.)
+PER_SCAN_TOPICS = (
+    "/radar/scan",
+    "/radar/points",
+    "/clock",
+    "/terrain/stats",
+    "/terrain/grid_updates",
+    "/scan_controller/command",
+)
+
+
 def _finished(recorder: BagRecorder, scans: int) -> bool:
-    c = recorder.counts
-    return (
-        c["/terrain/stats"] >= scans
-        and c["/terrain/grid_updates"] >= scans
-        and (c["/scan_controller/command"] >= scans)
-    )
+    return all(recorder.counts[t] >= scans for t in PER_SCAN_TOPICS)
 
 
 def _realtime_scans(scenario: Scenario) -> int:
