@@ -14,42 +14,25 @@ from terrain_mapping_msgs.msg import MapperStats
 from terrain_mapping.bag_types import TOPIC_TYPES, open_bag
 from terrain_mapping.closed_loop import build_world
 from terrain_mapping.errors import BagError
-from terrain_mapping.graph import run_graph
 from terrain_mapping.mapper_node import TerrainMapperNode
 from terrain_mapping.player import BagPlayer
 from terrain_mapping.recorder import qos_for_topic
 from terrain_mapping.replay import replay_bag, scenario_from_bag
 from terrain_mapping.run_record import STATS_FIELDS
-from terrain_mapping.scenario import load_scenario
 
+from .helpers import run_lockstep_graph, small_scenario_fixtures, without_runtime
 from .ros_helpers import spin_until
-from .test_radar_node import SMALL, ros_session
+from .test_radar_node import ros_session
 
 PER_SCAN_TOPICS = sorted(set(TOPIC_TYPES) - {"/terrain/elevation"})
 
 
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(SMALL)
-
-
-@pytest.fixture(scope="module")
-def terrain(scenario):
-    return build_world(scenario).terrain
+scenario, terrain = small_scenario_fixtures()
 
 
 @pytest.fixture(scope="module")
 def recorded(scenario, terrain, tmp_path_factory):
-    return run_graph(
-        scenario,
-        tmp_path_factory.mktemp("bag_run"),
-        world=build_world(scenario, terrain=terrain),
-        timeout_s=120,
-    )
-
-
-def without_runtime(stats: dict) -> dict:
-    return {k: v for k, v in stats.items() if k != "processing_ms"}
+    return run_lockstep_graph(scenario, terrain, tmp_path_factory.mktemp("bag_run"))
 
 
 def test_the_bag_holds_every_topic_with_one_message_per_scan(scenario, recorded):

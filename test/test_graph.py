@@ -26,21 +26,14 @@ from terrain_mapping.bag_types import TOPIC_TYPES, open_bag
 from terrain_mapping.closed_loop import build_world, run_closed_loop
 from terrain_mapping.graph import GraphError, run_graph
 from terrain_mapping.metrics import compute_metrics
-from terrain_mapping.scenario import load_scenario
 
+from .helpers import run_lockstep_graph, small_scenario_fixtures, without_runtime
 from .test_radar_node import REPO, SMALL
 
 CLI = Path(sys.executable).with_name("terrain-mapping")
 
 
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(SMALL)
-
-
-@pytest.fixture(scope="module")
-def terrain(scenario):
-    return build_world(scenario).terrain
+scenario, terrain = small_scenario_fixtures()
 
 
 @pytest.fixture(scope="module")
@@ -50,16 +43,7 @@ def truth(terrain):
 
 @pytest.fixture(scope="module")
 def lockstep_run(scenario, terrain, tmp_path_factory):
-    return run_graph(
-        scenario,
-        tmp_path_factory.mktemp("lockstep"),
-        world=build_world(scenario, terrain=terrain),
-        timeout_s=120,
-    )
-
-
-def without_runtime(stats: dict) -> dict:
-    return {k: v for k, v in stats.items() if k != "processing_ms"}
+    return run_lockstep_graph(scenario, terrain, tmp_path_factory.mktemp("lockstep"))
 
 
 def test_lockstep_graph_gives_the_pure_loops_updates_and_stats_exactly(scenario, terrain, lockstep_run):

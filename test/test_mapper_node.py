@@ -24,20 +24,12 @@ from terrain_mapping.errors import ConfigError, ScenarioError, TerrainMappingErr
 from terrain_mapping.map_io import read_layers_geotiff
 from terrain_mapping.mapper_node import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.recorder import qos_for_topic
-from terrain_mapping.scenario import load_scenario
 
+from .helpers import small_scenario_fixtures
 from .ros_helpers import spin_until
-from .test_radar_node import SMALL, ros_session, spin_for
+from .test_radar_node import ros_session, spin_for
 
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(SMALL)
-
-
-@pytest.fixture(scope="module")
-def terrain(scenario):
-    return build_world(scenario).terrain
+scenario, terrain = small_scenario_fixtures()
 
 
 @pytest.fixture

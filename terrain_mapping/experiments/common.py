@@ -46,14 +46,21 @@ __all__ = [
     "DEFAULT_SEEDS",
     "TRUTH_KEYS",
     "TRUTH_HEADERS",
+    "CHANGE_KEYS",
+    "CELL_CHANGE_KEYS",
     "RunOutcome",
     "Runner",
     "Table",
     "ExperimentResult",
     "scenario_for",
     "seed_stats",
+    "seed_row",
     "fmt",
     "fmt_pm",
+    "fmt_seeds",
+    "change_cells",
+    "truth_cells",
+    "truth_headers",
     "new_figure",
     "save_figure",
 ]
@@ -80,6 +87,10 @@ TRUTH_HEADERS: dict[str, str] = {
     "false_update_rate": "false-update rate",
     "max_abs_error_after_m": "max error (m)",
 }
+#: The map-change columns of metrics.json, in the order the tables give them.
+CHANGE_KEYS: tuple[str, ...] = ("total_updates", "mean_change_m", "max_change_m")
+#: The same with ``distinct_cells`` (:meth:`RunOutcome.values`) after the update count (Tables 6 and 9).
+CELL_CHANGE_KEYS: tuple[str, ...] = ("total_updates", "distinct_cells", "mean_change_m", "max_change_m")
 
 
 def _deep_update(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
@@ -169,13 +180,27 @@ class Runner:
     total_runs : int
         For the progress bar over the runs.
     label : str
-        Progress bar label.
+        Progress bar label; also the prefix of the scenario names :meth:`run_case` gives.
+    scans : int, optional
+        Scans per run for :meth:`run_case` (default: the scenario files').
     show_progress : bool
         Draw the bar (stderr).
+
+    A context manager: leaving the ``with`` block closes the progress bar.
     """
 
-    def __init__(self, out_dir: Path, total_runs: int, label: str, *, show_progress: bool = True) -> None:
+    def __init__(
+        self,
+        out_dir: Path,
+        total_runs: int,
+        label: str,
+        *,
+        scans: int | None = None,
+        show_progress: bool = True,
+    ) -> None:
         self.out_dir = Path(out_dir)
+        self.label = label
+        self.scans = scans
         self._terrains: dict[str, tuple[ScenarioTerrain, NDArray[np.float32]]] = {}
         self._bar = ProgressBar(f"{label} runs", total_runs) if show_progress else None
         self.done = 0
@@ -222,9 +247,40 @@ class Runner:
         log.info("run %s: %d updates in %.1f s", label, metrics["total_updates"], wall)
         return RunOutcome(label, scenario, record, metrics, world, wall)
 
+    def run_case(
+        self,
+        name: str,
+        tag: str,
+        seed: int,
+        *,
+        terrain_seed: bool = False,
+        observe: Callable[[World, int], None] | None = None,
+        **sections: Mapping[str, Any],
+    ) -> RunOutcome:
+        """Run :func:`scenario_for` ``(name, seed=seed, **sections)`` as ``runs/<tag>-seed<seed>``.
+
+        The scenario is named ``<label>-<tag>`` and has the runner's ``scans``; ``terrain_seed`` and
+        ``observe`` are those of :func:`scenario_for` and :meth:`run`.
+        """
+        sc = scenario_for(
+            name,
+            seed=seed,
+            scans=self.scans,
+            terrain_seed=terrain_seed,
+            label=f"{self.label}-{tag}",
+            **sections,
+        )
+        return self.run(f"{tag}-seed{seed}", sc, observe=observe)
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _values(metrics: Sequence[Mapping[str, Any]], key: str) -> NDArray[np.float64]:
@@ -258,6 +314,13 @@ def seed_stats(metrics: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> dic
     return out
 
 
+def seed_row(
+    lead: Mapping[str, Any], metrics: Sequence[Mapping[str, Any]], keys: Sequence[str]
+) -> dict[str, Any]:
+    """A table row: the ``lead`` columns, ``n_seeds`` and the :func:`seed_stats` of ``keys``."""
+    return {**lead, "n_seeds": len(metrics), **seed_stats(metrics, keys)}
+
+
 def fmt(v: Any, digits: int = 2) -> str:
     """A table cell: ``n/a`` for None/NaN, integers as such, floats with ``digits`` decimals."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
@@ -279,6 +342,35 @@ def fmt_pm(row: Mapping[str, Any], key: str, digits: int = 2) -> str:
     if row.get("n_seeds", 1) <= 1 or std is None:
         return fmt(mean, digits)
     return f"{fmt(mean, digits)} ± {fmt(std, digits)}"
+
+
+def fmt_seeds(seeds: Sequence[int]) -> str:
+    """``0, 1, 2``: the seeds as a table note names them."""
+    return ", ".join(map(str, seeds))
+
+
+def change_cells(row: Mapping[str, Any], paper_updates: Any, paper_mean: Any, paper_max: Any) -> list[str]:
+    """The :data:`CELL_CHANGE_KEYS` cells of a :func:`seed_stats` row, each but ``distinct_cells`` followed
+    by the paper's value: updates, (paper), distinct cells, mean change, (paper), max change, (paper)."""
+    return [
+        fmt_pm(row, "total_updates", 0),
+        fmt(paper_updates),
+        fmt_pm(row, "distinct_cells", 0),
+        fmt_pm(row, "mean_change_m"),
+        fmt(paper_mean),
+        fmt_pm(row, "max_change_m"),
+        fmt(paper_max),
+    ]
+
+
+def truth_cells(row: Mapping[str, Any]) -> list[str]:
+    """The :data:`TRUTH_KEYS` cells of a :func:`seed_stats` row (false-update rate to 3 decimals, else 2)."""
+    return [fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS]
+
+
+def truth_headers() -> list[str]:
+    """The Markdown headers of the :func:`truth_cells` columns."""
+    return [TRUTH_HEADERS[k] for k in TRUTH_KEYS]
 
 
 @dataclass

@@ -33,8 +33,8 @@ from numpy.typing import NDArray
 
 from terrain_mapping.closed_loop import World
 from terrain_mapping.experiments.common import (
+    CHANGE_KEYS,
     DEFAULT_SEEDS,
-    TRUTH_HEADERS,
     TRUTH_KEYS,
     ExperimentResult,
     Runner,
@@ -43,12 +43,12 @@ from terrain_mapping.experiments.common import (
     fmt_pm,
     new_figure,
     save_figure,
-    scenario_for,
-    seed_stats,
+    seed_row,
+    truth_cells,
+    truth_headers,
 )
 from terrain_mapping.experiments.nested_tap import NestedScan, NestedTap
 from terrain_mapping.experiments.paper import TABLE5
-from terrain_mapping.gmm import GaussianMixtureModel
 
 __all__ = ["run_table5"]
 
@@ -72,28 +72,25 @@ def run_table5(
     show_progress: bool = True,
 ) -> ExperimentResult:
     """Run the Table 5 experiment into ``out_dir`` and return its result (not yet written)."""
-    runner = Runner(out_dir, len(seeds) * len(_variants()), "table5", show_progress=show_progress)
     taps: dict[int, NestedTap] = {}
     outcomes: dict[tuple[str, int], Any] = {}
     mism = 0
-    try:
+    total = len(seeds) * len(_variants())
+    with Runner(out_dir, total, "table5", scans=scans, show_progress=show_progress) as runner:
         for seed in seeds:
             for tag, rule, nested in _variants():
-                sc = scenario_for(
+                tap = NestedTap() if tag == "replace" else None
+                out = runner.run_case(
                     SCENARIO,
-                    seed=seed,
-                    scans=scans,
-                    label=f"table5-{tag}",
+                    tag,
+                    seed,
+                    observe=tap,
                     mapper={"update_rule": rule, "nested": nested, "warm_start": False},
                 )
-                tap = NestedTap() if tag == "replace" else None
-                out = runner.run(f"{tag}-seed{seed}", sc, observe=tap)
                 outcomes[(tag, seed)] = out
                 if tap is not None:
                     taps[seed] = tap
                     mism += tap.mismatches(out.record.scans)
-    finally:
-        runner.close()
 
     seed0 = seeds[0]
     tap0, run0 = taps[seed0], outcomes[("replace", seed0)]
@@ -120,12 +117,15 @@ def run_table5(
     return ExperimentResult("table5", out_dir, tables, figures, meta)
 
 
-def _gamma_change(tap: NestedTap, pick: NestedScan | None) -> dict[str, float] | None:
+def _gamma_change(tap: NestedTap, pick: NestedScan | None) -> dict[str, float | None] | None:
     """Per-point Δγ_max (nested − global) on the chosen scan's window: mean, % up/down, correlation with z."""
     if pick is None or pick.scan_id not in tap.models:
         return None
-    x, g, cand, _ = tap.models[pick.scan_id]
-    dg = cand.gamma_max(x) - g.gamma_max(x)
+    return _change_stats(tap.models[pick.scan_id][0], _delta_gamma(tap, pick))
+
+
+def _change_stats(x: NDArray[np.float64], dg: NDArray[np.float64]) -> dict[str, float | None]:
+    """Mean of the per-point ``dg``, % of points up/down by over 0.001, correlation of z and the moves."""
     moved = np.abs(dg) > 1e-3
     corr = float(np.corrcoef(x[moved, 2], dg[moved])[0, 1]) if moved.sum() > 2 else None
     return {
@@ -134,6 +134,12 @@ def _gamma_change(tap: NestedTap, pick: NestedScan | None) -> dict[str, float] |
         "pct_down": float(100 * np.mean(dg < -1e-3)),
         "corr_z_moved": corr,
     }
+
+
+def _delta_gamma(tap: NestedTap, pick: NestedScan) -> NDArray[np.float64]:
+    """Per-point γ_max of the nested candidate minus the global model's on the chosen scan's window."""
+    x, g, cand, _ = tap.models[pick.scan_id]
+    return cand.gamma_max(x) - g.gamma_max(x)
 
 
 def _main_table(pick: NestedScan | None) -> Table:
@@ -243,11 +249,10 @@ def _seeds_table(taps: dict[int, NestedTap]) -> Table:
 
 
 def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -> Table:
-    keys = ["total_updates", "mean_change_m", "max_change_m", "nested_adopted_scans", *TRUTH_KEYS]
+    keys = [*CHANGE_KEYS, "nested_adopted_scans", *TRUTH_KEYS]
     rows, cells = [], []
     for tag, rule, nested in _variants():
-        ms = [outcomes[(tag, s)].metrics for s in seeds]
-        row = {"rule": rule, "nested": nested, "n_seeds": len(ms), **seed_stats(ms, keys)}
+        row = seed_row({"rule": rule, "nested": nested}, [outcomes[(tag, s)].metrics for s in seeds], keys)
         rows.append(row)
         cells.append(
             [
@@ -256,7 +261,7 @@ def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -
                 fmt_pm(row, "total_updates", 0),
                 fmt_pm(row, "nested_adopted_scans", 1),
                 fmt_pm(row, "mean_change_m"),
-                *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+                *truth_cells(row),
             ]
         )
     headers = [
@@ -265,7 +270,7 @@ def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -
         "updates",
         "nested adopted scans",
         "mean change (m)",
-        *(TRUTH_HEADERS[k] for k in TRUTH_KEYS),
+        *truth_headers(),
     ]
     return Table(
         "table5_truth",
@@ -316,24 +321,18 @@ def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, world: Worl
     ax.legend(fontsize=8)
     out["Fig. 8: BIC improvement per scan"] = save_figure(fig, fig_dir / "fig08_bic_improvement.png")
 
-    if pick is None:
-        return out
-    if pick.scan_id in tap.models:
-        x, g, cand, colours = tap.models[pick.scan_id]
-        _fig9(fig_dir, out, pick, x, g, cand)
-        _fig10(fig_dir, out, pick, x, g, cand, colours, world)
+    if pick is not None and pick.scan_id in tap.models:
+        out["Fig. 9: per-point γ_max change and its relation to elevation"] = _fig9(fig_dir, tap, pick)
+        out["Fig. 10: the global and nested clusterings of that scan's window"] = _fig10(
+            fig_dir, tap, pick, world
+        )
     return out
 
 
-def _fig9(
-    fig_dir: Path,
-    out: dict[str, Path],
-    pick: NestedScan,
-    x: NDArray[np.float64],
-    g: GaussianMixtureModel,
-    cand: GaussianMixtureModel,
-) -> None:
-    dg = cand.gamma_max(x) - g.gamma_max(x)
+def _fig9(fig_dir: Path, tap: NestedTap, pick: NestedScan) -> Path:
+    x = tap.models[pick.scan_id][0]
+    dg = _delta_gamma(tap, pick)
+    change = _change_stats(x, dg)
     fig = new_figure(10.0, 4.0)
     a, b = fig.subplots(1, 2)
     a.hist(dg, bins=40, color="tab:purple", alpha=0.8)
@@ -341,9 +340,9 @@ def _fig9(
     a.axvline(0.0, color="black", lw=0.8)
     a.set_xlabel("Δγ_max = nested − global")
     a.set_ylabel("window points (log)")
-    up, down = 100 * np.mean(dg > 1e-3), 100 * np.mean(dg < -1e-3)
     a.set_title(
-        f"(a) scan {pick.scan_id}: mean Δ {dg.mean():+.3f}; {up:.0f} % up, {down:.0f} % down (|Δ| > 0.001)",
+        f"(a) scan {pick.scan_id}: mean Δ {change['mean']:+.3f}; {change['pct_up']:.0f} % up, "
+        f"{change['pct_down']:.0f} % down (|Δ| > 0.001)",
         fontsize=10,
     )
     b.scatter(dg, x[:, 2], s=3, c="tab:purple", alpha=0.4, edgecolors="none")
@@ -354,21 +353,11 @@ def _fig9(
     for axis in (a, b):
         axis.grid(True, alpha=0.3)
     fig.suptitle("Fig. 9: responsibility change from the nested refinement")
-    out["Fig. 9: per-point γ_max change and its relation to elevation"] = save_figure(
-        fig, fig_dir / "fig09_gamma_change.png"
-    )
+    return save_figure(fig, fig_dir / "fig09_gamma_change.png")
 
 
-def _fig10(
-    fig_dir: Path,
-    out: dict[str, Path],
-    pick: NestedScan,
-    x: NDArray[np.float64],
-    g: GaussianMixtureModel,
-    cand: GaussianMixtureModel,
-    colours: NDArray[np.int64],
-    world: World,
-) -> None:
+def _fig10(fig_dir: Path, tap: NestedTap, pick: NestedScan, world: World) -> Path:
+    x, g, cand, colours = tap.models[pick.scan_id]
     fl = world.terrain.flight
     (x0, y0), (dx, dy) = fl.start_xy, fl.direction
     along = ((x[:, 0] - x0) * dx + (x[:, 1] - y0) * dy) / 1e3
@@ -389,6 +378,4 @@ def _fig10(
         f"Fig. 10: clustering of scan {pick.scan_id}'s window (colour = component; an unsplit "
         "component keeps its colour)"
     )
-    out["Fig. 10: the global and nested clusterings of that scan's window"] = save_figure(
-        fig, fig_dir / "fig10_clusterings.png"
-    )
+    return save_figure(fig, fig_dir / "fig10_clusterings.png")

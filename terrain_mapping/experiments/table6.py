@@ -17,16 +17,17 @@ from __future__ import annotations
 from pathlib import Path
 
 from terrain_mapping.experiments.common import (
+    CELL_CHANGE_KEYS,
     DEFAULT_SEEDS,
-    TRUTH_HEADERS,
     TRUTH_KEYS,
     ExperimentResult,
     Runner,
     Table,
-    fmt,
-    fmt_pm,
-    scenario_for,
-    seed_stats,
+    change_cells,
+    fmt_seeds,
+    seed_row,
+    truth_cells,
+    truth_headers,
 )
 from terrain_mapping.experiments.paper import TABLE6
 
@@ -41,10 +42,7 @@ CASES: tuple[tuple[str, bool, float, tuple[str, ...]], ...] = (
     ("Case 3", False, 1.0, ("replace",)),
 )
 _KEYS = (
-    "total_updates",
-    "distinct_cells",
-    "mean_change_m",
-    "max_change_m",
+    *CELL_CHANGE_KEYS,
     *TRUTH_KEYS,
     "points_raw_mean",
     "points_filtered_mean",
@@ -61,34 +59,25 @@ def run_table6(
 ) -> ExperimentResult:
     """Run the Table 6 experiment into ``out_dir`` and return its result (not yet written)."""
     total = len(seeds) * sum(len(c[3]) for c in CASES)
-    runner = Runner(out_dir, total, "table6", show_progress=show_progress)
     rows, cells = [], []
     paper = {p["case"]: p for p in TABLE6}
     n_scans = None
-    try:
+    with Runner(out_dir, total, "table6", scans=scans, show_progress=show_progress) as runner:
         for case, unc, tau, rules in CASES:
             for rule in rules:
                 ms = []
                 for seed in seeds:
-                    tag = f"{case.lower().replace(' ', '')}-{rule}"
-                    sc = scenario_for(
+                    out = runner.run_case(
                         SCENARIO,
-                        seed=seed,
-                        scans=scans,
-                        label=f"table6-{tag}",
+                        f"{case.lower().replace(' ', '')}-{rule}",
+                        seed,
                         radar={"uncertainty": unc},
                         mapper={"update_rule": rule, "tau_alt": tau},
                     )
-                    n_scans = sc.scans
-                    ms.append(runner.run(f"{tag}-seed{seed}", sc).values())
-                row = {
-                    "case": case,
-                    "uncertainty": unc,
-                    "tau_alt_m": tau,
-                    "rule": rule,
-                    "n_seeds": len(ms),
-                    **seed_stats(ms, _KEYS),
-                }
+                    n_scans = out.scenario.scans
+                    ms.append(out.values())
+                lead = {"case": case, "uncertainty": unc, "tau_alt_m": tau, "rule": rule}
+                row = seed_row(lead, ms, _KEYS)
                 p = paper[case] if rule == "replace" else {}
                 row |= {
                     "paper_updated_grids": p.get("updated_grids"),
@@ -103,18 +92,12 @@ def run_table6(
                         "on" if unc else "off",
                         cond,
                         rule,
-                        fmt_pm(row, "total_updates", 0),
-                        fmt(p.get("updated_grids")),
-                        fmt_pm(row, "distinct_cells", 0),
-                        fmt_pm(row, "mean_change_m"),
-                        fmt(p.get("avg_change_m")),
-                        fmt_pm(row, "max_change_m"),
-                        fmt(p.get("max_change_m")),
-                        *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+                        *change_cells(
+                            row, p.get("updated_grids"), p.get("avg_change_m"), p.get("max_change_m")
+                        ),
+                        *truth_cells(row),
                     ]
                 )
-    finally:
-        runner.close()
     headers = [
         "case",
         "uncertainty",
@@ -127,10 +110,10 @@ def run_table6(
         "(paper)",
         "max change (m)",
         "(paper)",
-        *(TRUTH_HEADERS[k] for k in TRUTH_KEYS),
+        *truth_headers(),
     ]
     note = (
-        f"Mean ± std over seeds {', '.join(map(str, seeds))}; {n_scans} scans per run. Updated grids = "
+        f"Mean ± std over seeds {fmt_seeds(seeds)}; {n_scans} scans per run. Updated grids = "
         "update events (a cell updated by three scans counts three times), as in the paper. fuse has no "
         "τ_alt, so Case 3 is not repeated for it."
     )

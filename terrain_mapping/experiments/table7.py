@@ -21,8 +21,8 @@ import matplotlib
 import numpy as np
 
 from terrain_mapping.experiments.common import (
+    CHANGE_KEYS,
     DEFAULT_SEEDS,
-    TRUTH_HEADERS,
     TRUTH_KEYS,
     ExperimentResult,
     Runner,
@@ -30,10 +30,13 @@ from terrain_mapping.experiments.common import (
     Table,
     fmt,
     fmt_pm,
+    fmt_seeds,
     new_figure,
     save_figure,
-    scenario_for,
+    seed_row,
     seed_stats,
+    truth_cells,
+    truth_headers,
 )
 from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
 from terrain_mapping.roughness import rms_roughness
@@ -48,7 +51,7 @@ TERRAINS: tuple[tuple[str, str, str | None, bool], ...] = (
     ("Jacksboro (real, rough)", "rough_jacksboro", None, False),
 )
 RULES = ("replace", "fuse")
-_TRUTH = ("total_updates", "mean_change_m", "max_change_m", *TRUTH_KEYS)
+_TRUTH = (*CHANGE_KEYS, *TRUTH_KEYS)
 
 
 def run_table7(
@@ -59,30 +62,22 @@ def run_table7(
     show_progress: bool = True,
 ) -> ExperimentResult:
     """Run the Table 7–8 experiment into ``out_dir`` and return its result (not yet written)."""
-    runner = Runner(out_dir, len(TERRAINS) * len(RULES) * len(seeds), "table7", show_progress=show_progress)
     runs: dict[tuple[str, str], list[RunOutcome]] = {}
     sigma_t: dict[str, list[float]] = {}
     post_step: dict[str, list[float]] = {}
-    try:
+    total = len(TERRAINS) * len(RULES) * len(seeds)
+    with Runner(out_dir, total, "table7", scans=scans, show_progress=show_progress) as runner:
         for name, file, _, tseed in TERRAINS:
             for rule in RULES:
                 for seed in seeds:
-                    sc = scenario_for(
-                        file,
-                        seed=seed,
-                        scans=scans,
-                        terrain_seed=tseed,
-                        label=f"table7-{file}-{rule}",
-                        mapper={"update_rule": rule},
+                    out = runner.run_case(
+                        file, f"{file}-{rule}", seed, terrain_seed=tseed, mapper={"update_rule": rule}
                     )
-                    out = runner.run(f"{file}-{rule}-seed{seed}", sc)
                     runs.setdefault((name, rule), []).append(out)
                     if rule == RULES[0]:
-                        terrain = runner.terrain(sc)[0]
+                        terrain = runner.terrain(out.scenario)[0]
                         sigma_t.setdefault(name, []).append(rms_roughness(terrain.dem))
                         post_step.setdefault(name, []).append(_post_step(terrain.preload))
-    finally:
-        runner.close()
     t7, t8 = _k_tables(runs, sigma_t, post_step, seeds)
     truth = _truth_table(runs)
     figures = {"Fig. 11: mean γ_max per scan across terrain types": _fig11(out_dir / "figures", runs)}
@@ -195,14 +190,13 @@ def _k_tables(
         "K global = k_max (%)",
         "nested adopted scans",
     ]
-    n = ", ".join(map(str, seeds))
     t7 = Table(
         "table7",
         "Table 7: average GMM components and high-responsibility scans (rule replace)",
         rows7,
         h7,
         cells7,
-        f"Seeds {n}; synthetic rows: one terrain realisation per seed. K = final model's "
+        f"Seeds {fmt_seeds(seeds)}; synthetic rows: one terrain realisation per seed. K = final model's "
         "(after nesting); avg K and K std pooled over all scans of all seeds.",
     )
     t8 = Table(
@@ -220,19 +214,12 @@ def _truth_table(runs: dict[tuple[str, str], list[RunOutcome]]) -> Table:
     rows, cells = [], []
     for name, *_ in TERRAINS:
         for rule in RULES:
-            ms = [o.metrics for o in runs[(name, rule)]]
-            row = {"terrain": name, "rule": rule, "n_seeds": len(ms), **seed_stats(ms, _TRUTH)}
+            row = seed_row({"terrain": name, "rule": rule}, [o.metrics for o in runs[(name, rule)]], _TRUTH)
             rows.append(row)
             cells.append(
-                [
-                    name,
-                    rule,
-                    fmt_pm(row, "total_updates", 0),
-                    fmt_pm(row, "mean_change_m"),
-                    *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
-                ]
+                [name, rule, fmt_pm(row, "total_updates", 0), fmt_pm(row, "mean_change_m"), *truth_cells(row)]
             )
-    headers = ["terrain", "rule", "updates", "mean change (m)", *(TRUTH_HEADERS[k] for k in TRUTH_KEYS)]
+    headers = ["terrain", "rule", "updates", "mean change (m)", *truth_headers()]
     return Table(
         "table7_truth",
         "Table 7 extension: accuracy against the truth per terrain (mean ± std over seeds)",

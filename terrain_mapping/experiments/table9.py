@@ -22,19 +22,22 @@ import matplotlib
 import numpy as np
 
 from terrain_mapping.experiments.common import (
+    CELL_CHANGE_KEYS,
     DEFAULT_SEEDS,
-    TRUTH_HEADERS,
     TRUTH_KEYS,
     ExperimentResult,
     Runner,
     RunOutcome,
     Table,
+    change_cells,
     fmt,
     fmt_pm,
+    fmt_seeds,
     new_figure,
     save_figure,
-    scenario_for,
-    seed_stats,
+    seed_row,
+    truth_cells,
+    truth_headers,
 )
 from terrain_mapping.experiments.paper import TABLE9
 
@@ -55,15 +58,7 @@ METHODS: tuple[tuple[str, str, dict[str, str], str, str | None], ...] = (
     ("Averaging", "averaging", {"method": "averaging"}, "update_count", "averaging"),
     ("K-means (k = 3)", "kmeans", {"method": "kmeans"}, "update_count", "kmeans"),
 )
-_KEYS = (
-    "total_updates",
-    "distinct_cells",
-    "mean_change_m",
-    "max_change_m",
-    "runtime_ms.mean",
-    "runtime_ms.p95",
-    *TRUTH_KEYS,
-)
+_KEYS = (*CELL_CHANGE_KEYS, "runtime_ms.mean", "runtime_ms.p95", *TRUTH_KEYS)
 
 
 def run_table9(
@@ -74,49 +69,34 @@ def run_table9(
     show_progress: bool = True,
 ) -> ExperimentResult:
     """Run the Table 9 experiment into ``out_dir`` and return its result (not yet written)."""
-    runner = Runner(out_dir, len(METHODS) * len(seeds), "table9", show_progress=show_progress)
     runs: dict[str, list[RunOutcome]] = {}
-    try:
+    total = len(METHODS) * len(seeds)
+    with Runner(out_dir, total, "table9", scans=scans, show_progress=show_progress) as runner:
         for _, tag, mapper, policy, _ in METHODS:
             for seed in seeds:
-                sc = scenario_for(
+                out = runner.run_case(
                     SCENARIO,
-                    seed=seed,
-                    scans=scans,
-                    label=f"table9-{tag}",
+                    tag,
+                    seed,
                     radar={"uncertainty": False},
                     mapper={**mapper, "tau_alt": 1.0},
                     controller={"policy": policy},
                 )
-                runs.setdefault(tag, []).append(runner.run(f"{tag}-seed{seed}", sc))
-    finally:
-        runner.close()
+                runs.setdefault(tag, []).append(out)
     rows, cells = [], []
     for name, tag, _, policy, paper_key in METHODS:
         vals = [o.values() for o in runs[tag]]
-        row = {
-            "method": name,
-            "tag": tag,
-            "azimuth_policy": policy,
-            "n_seeds": len(vals),
-            **seed_stats(vals, _KEYS),
-        }
+        row = seed_row({"method": name, "tag": tag, "azimuth_policy": policy}, vals, _KEYS)
         p = TABLE9.get(paper_key or "", {})
         row |= {f"paper_{k}": v for k, v in p.items()}
         rows.append(row)
         cells.append(
             [
                 name,
-                fmt_pm(row, "total_updates", 0),
-                fmt(p.get("total_updates")),
-                fmt_pm(row, "distinct_cells", 0),
-                fmt_pm(row, "mean_change_m"),
-                fmt(p.get("mean_change_m")),
-                fmt_pm(row, "max_change_m"),
-                fmt(p.get("max_change_m")),
+                *change_cells(row, p.get("total_updates"), p.get("mean_change_m"), p.get("max_change_m")),
                 fmt_pm(row, "runtime_ms_mean", 1),
                 fmt(1e3 * p["runtime_s"], 1) if p else "n/a",
-                *(fmt_pm(row, k, 3 if k == "false_update_rate" else 2) for k in TRUTH_KEYS),
+                *truth_cells(row),
             ]
         )
     headers = [
@@ -130,11 +110,11 @@ def run_table9(
         "(paper)",
         "runtime (ms/scan)",
         "(paper)",
-        *(TRUTH_HEADERS[k] for k in TRUTH_KEYS),
+        *truth_headers(),
     ]
     n_scans = runs[METHODS[0][1]][0].scenario.scans
     note = (
-        f"Uncertainty off, τ_alt = 1 m; mean ± std over seeds {', '.join(map(str, seeds))}, {n_scans} scans "
+        f"Uncertainty off, τ_alt = 1 m; mean ± std over seeds {fmt_seeds(seeds)}, {n_scans} scans "
         "per run. Runtime: mapper compute per scan on this machine (the paper's in ms for comparison)."
     )
     table = Table("table9", "Table 9: comparison of methods", rows, headers, cells, note)
