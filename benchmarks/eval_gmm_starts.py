@@ -31,7 +31,7 @@ sys.path[:0] = [str(_HERE), str(_HERE.parent / "test")]
 from bench_mapper import Surface, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
-from terrain_mapping.gmm import GaussianMixtureModel, GmmError, _split_component, fit_gmm  # noqa: E402
+from terrain_mapping.gmm import GmmError, _split_component, fit_gmm  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
 
@@ -68,20 +68,6 @@ def _sweep(pts, start) -> float:
     for k in range(2, 6):
         models[k] = fit_gmm(pts, k) if k == 2 else start(pts, k, models[k - 1])
     return min(m.bic for m in models.values())
-
-
-def _split_at(model, j):
-    """_split_component's split, of component j instead of the largest weight x principal variance."""
-    lam, vec = np.linalg.eigh(model.covariances)
-    v, big = vec[j][:, -1], float(lam[j, -1])
-    offset = 0.6 * math.sqrt(big) * v
-    cov = model.covariances[j] - 0.6 * big * np.outer(v, v)
-    keep = np.arange(model.n_components) != j
-    return GaussianMixtureModel(
-        np.r_[model.weights[keep], [model.weights[j] / 2.0] * 2],
-        np.r_[model.means[keep], [model.means[j] + offset, model.means[j] - offset]],
-        np.r_[model.covariances[keep], [cov, cov]],
-    )
 
 
 def _better(a, b):
@@ -165,20 +151,20 @@ def _split_loglik(pts, prev):
 
 
 def s_split_ll(pts, k, prev):
-    return fit_gmm(pts, k, init=_split_at(prev, _split_loglik(pts, prev)))
+    return fit_gmm(pts, k, init=_split_component(prev, _split_loglik(pts, prev)))
 
 
 def s_split_wdet(pts, k, prev):
     j = int(np.argmax(prev.weights * np.linalg.det(prev.covariances)))
-    return fit_gmm(pts, k, init=_split_at(prev, j))
+    return fit_gmm(pts, k, init=_split_component(prev, j))
 
 
 def s_split_all_race(pts, k, prev):
-    return _race(pts, k, [_split_at(prev, j) for j in range(prev.n_components)], 3)
+    return _race(pts, k, [_split_component(prev, j) for j in range(prev.n_components)], 3)
 
 
 def s_split_all_km_race(pts, k, prev):
-    return _race(pts, k, [None] + [_split_at(prev, j) for j in range(prev.n_components)], 3)
+    return _race(pts, k, [None] + [_split_component(prev, j) for j in range(prev.n_components)], 3)
 
 
 STRATEGIES = {

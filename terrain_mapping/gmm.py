@@ -794,14 +794,16 @@ def fit_gmm_sweep(
     return GmmSweep(models=models, best=best, skipped=tuple(skipped))
 
 
-def _split_component(model: GaussianMixtureModel) -> GaussianMixtureModel:
-    """A K+1 start: the component of largest ``weight * principal variance`` split along its main axis.
+def _split_component(model: GaussianMixtureModel, j: int | None = None) -> GaussianMixtureModel:
+    """A K+1 start: component ``j`` (default: the one of largest ``weight * principal variance``) split
+    along its main axis.
 
     The two halves sit at ``mean ± 0.6 sqrt(λ) v`` (λ, v the principal eigenpair), each with half the
     weight and the covariance shrunk by ``0.6 λ`` along ``v`` (stays positive definite).
     """
     lam, vec = np.linalg.eigh(model.covariances)
-    j = int(np.argmax(model.weights * lam[:, -1]))
+    if j is None:
+        j = int(np.argmax(model.weights * lam[:, -1]))
     v, big = vec[j][:, -1], float(lam[j, -1])
     offset = 0.6 * math.sqrt(big) * v
     cov = model.covariances[j] - 0.6 * big * np.outer(v, v)

@@ -135,10 +135,15 @@ class ScanStats:
 
 @dataclass(frozen=True, eq=False)
 class ScanResult:
-    """Stats and cell updates of one scan."""
+    """Stats and cell updates of one scan.
+
+    ``footprint`` is ``(row_min, row_max, col_min, col_max)`` of the cells holding the scan's filtered
+    points (None without any): the cells this scan could change, e.g. for publishing a map region.
+    """
 
     stats: ScanStats
     updates: MapUpdates
+    footprint: tuple[int, int, int, int] | None = None
 
 
 def _columns(points: object) -> list[NDArray[np.float64]]:
@@ -330,4 +335,7 @@ class TerrainMapper:
             gamma_max=float(gamma.max()) if valid else 0.0, gamma_valid=bool(valid),
             cells_updated=len(updates), processing_ms=(time.perf_counter() - t0) * 1e3, method=cfg.method,
         )
-        return ScanResult(stats=stats, updates=updates)
+        footprint = (
+            (int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max())) if rows.size else None
+        )
+        return ScanResult(stats=stats, updates=updates, footprint=footprint)

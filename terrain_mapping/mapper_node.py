@@ -202,7 +202,8 @@ class TerrainMapperNode(Node):
         self.scans_processed += 1
         self._stats_pub.publish(stats_msg(result, msg.header, self.mapper.config.update_rule))
         self._updates_pub.publish(updates_msg(result, msg.header))
-        self._note_footprint(points)
+        if result.footprint is not None:
+            self._footprints.append(result.footprint)
         self._last_header = msg.header
         if len(result.updates):
             self._dirty = True
@@ -212,17 +213,6 @@ class TerrainMapperNode(Node):
         if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
             self.scans_dropped += scan_id - self._last_scan_id - 1
         self._last_scan_id = scan_id
-
-    def _note_footprint(self, points: np.ndarray) -> None:
-        # Only points the mapper can use can change cells: the region follows them, not the far beams.
-        ok = np.isfinite(points["x"]) & np.isfinite(points["y"])
-        ok &= points["sigma_v"] < self.mapper.config.sigma_v_max
-        if not ok.any():
-            return
-        rows, cols, inside = self.grid.cells_of_xy(points["x"][ok], points["y"][ok])
-        if inside.any():
-            r, c = rows[inside], cols[inside]
-            self._footprints.append((int(r.min()), int(r.max()), int(c.min()), int(c.max())))
 
     # -- elevation --------------------------------------------------------------------------------
     def region(self) -> tuple[slice, slice]:

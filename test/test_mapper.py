@@ -249,3 +249,14 @@ def test_finite_but_impossible_heights_never_reach_the_map() -> None:
     res = mapper.process_scan(0, pts)
     assert res.stats.points_filtered == int((pts["sigma_v"][60:] < 17.0).sum())
     assert np.nanmax(mapper.map.elevation) < 1000.0 and np.nanmin(mapper.map.elevation) > 0.0
+
+
+def test_the_scan_footprint_spans_exactly_the_cells_of_the_filtered_points() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    pts = scan(3)
+    res = mapper.process_scan(0, pts)
+    keep = pts["sigma_v"] < 17.0
+    rows, cols, inside = lookup(pts["x"][keep], pts["y"][keep])
+    assert res.footprint == (rows[inside].min(), rows[inside].max(), cols[inside].min(), cols[inside].max())
+    empty = np.zeros(0, dtype=pts.dtype)
+    assert mapper.process_scan(1, empty).footprint is None
