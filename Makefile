@@ -28,7 +28,7 @@ help:
 	@echo "make test    set up (venv, colcon build) and run the test suite"
 	@echo "make demo    set up and run the demo: closed loop on sample:jacksboro, bag + report in $(OUT)"
 	@echo "make bench   run the benchmarks (prints figures and ratios)"
-	@echo "make lint    ruff on the project"
+	@echo "make lint    ruff and mypy on the project"
 	@echo "make lock    regenerate constraints.txt from the current venv"
 	@echo "make clean   remove build/, install/, log/ (keeps the venv)"
 
@@ -57,6 +57,7 @@ build: $(STAMPS)/build
 
 test: $(STAMPS)/build
 	@$(BIN)/ruff check --quiet . && echo "ruff: all checks passed"
+	@$(BIN)/mypy
 	@# pytest exits 5 when it collected nothing: a suite that ran no test has failed.
 	@rc=0; $(ROS_ENV) $(BIN)/python -m pytest -q test $(PYTEST_ARGS) || rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "error: no tests ran" >&2; exit 1; fi; exit $$rc
@@ -69,6 +70,7 @@ bench: $(STAMPS)/build
 
 lint: $(STAMPS)/venv
 	@$(BIN)/ruff check .
+	@$(BIN)/mypy
 
 lock: $(STAMPS)/venv
 	@$(BIN)/python scripts/freeze_lock.py > constraints.txt

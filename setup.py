@@ -25,7 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "radar_sim = radar_sim.node:main",
-            "terrain_mapper = terrain_mapping.mapper_node:main",
+            "terrain_mapper = terrain_mapping.nodes.terrain_mapper:main",
             "scan_controller = scan_controller.node:main",
             "terrain-mapping = terrain_mapping.cli:main",
         ],

@@ -31,9 +31,10 @@ import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from terrain_mapping.closed_loop import build_world, run_closed_loop  # noqa: E402
-from terrain_mapping.graph import run_graph  # noqa: E402
-from terrain_mapping.scenario import DEFAULT_CONFIG_DIR, load_scenario  # noqa: E402
+from terrain_mapping.app.closed_loop import build_world, run_closed_loop  # noqa: E402
+from terrain_mapping.app.graph import run_graph  # noqa: E402
+from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, load_scenario  # noqa: E402
+from terrain_mapping.ros import topics  # noqa: E402
 
 
 def rss_mb(pid: int) -> float | None:
@@ -121,8 +122,8 @@ def bench_realtime(seconds: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         run = run_graph(scenario, tmp, world=world, timeout_s=seconds * 3 + 60)
     expected = round(seconds / scenario.radar.scan_period_s)
-    got = run.message_counts.get("/radar/scan", 0)
-    processed = run.message_counts.get("/terrain/stats", 0)
+    got = run.message_counts.get(topics.RADAR_SCAN, 0)
+    processed = run.message_counts.get(topics.MAPPER_STATS, 0)
     print(f"[realtime] {seconds:.0f} s at 4 Hz: {got}/{expected} scans published, {processed} processed, "
           f"{run.scans_dropped} dropped by the mapper; achieved {got / run.wall_s:.2f} scans/s over "
           f"{run.wall_s:.1f} s wall")

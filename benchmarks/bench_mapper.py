@@ -22,8 +22,9 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from terrain_mapping.gmm import fit_gmm_bic  # noqa: E402
-from terrain_mapping.mapper import POINT_FIELDS, MapperConfig, TerrainMapper  # noqa: E402
+from terrain_mapping.core.gmm import fit_gmm_bic  # noqa: E402
+from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
+from terrain_mapping.domain.radar_scan import POINT_FIELDS  # noqa: E402
 
 CELL = 30.0
 LENGTH, WIDTH = 10000.0, 3000.0

@@ -32,8 +32,8 @@ import numpy as np  # noqa: E402
 _PRELOAD_PROBE = r"""
 import json, sys, time, tracemalloc
 import numpy as np
-from terrain_mapping.dem import read_dem
-from terrain_mapping.post_grid import resample_to_posts
+from terrain_mapping.domain.dem import read_dem
+from terrain_mapping.domain.post_grid import resample_to_posts
 def hwm_mb():
     # VmHWM belongs to this process image (ru_maxrss would count the forking parent's pages).
     line = next(x for x in open("/proc/self/status") if x.startswith("VmHWM:"))
@@ -64,8 +64,8 @@ def rss_mb() -> float:
 
 
 def bench_mapper_memory(scans: int) -> None:
-    from terrain_mapping.closed_loop import build_world
-    from terrain_mapping.scenario import DEFAULT_CONFIG_DIR, load_scenario
+    from terrain_mapping.app.closed_loop import build_world
+    from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, load_scenario
 
     scenario = load_scenario(DEFAULT_CONFIG_DIR / "demo.yaml")
     world = build_world(scenario)
@@ -86,7 +86,7 @@ def bench_mapper_memory(scans: int) -> None:
 def bench_dted_preload(repeats: int) -> None:
     from affine import Affine
 
-    from terrain_mapping.dem import write_dted
+    from terrain_mapping.domain.dem import write_dted
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "n36_w085.dt2"

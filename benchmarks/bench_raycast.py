@@ -149,7 +149,7 @@ def main() -> None:
         az, dep = model.beam_angles(data.look_azimuth_deg)
         dirs = np.stack([np.cos(dep) * np.sin(az), np.cos(dep) * np.cos(az), -np.sin(dep)], axis=1)
         t = time.perf_counter()
-        cast_rays(world.truth, pos, dirs, model.config.range_max_m)
+        cast_rays(world.truth, pos, dirs, range_max_m=model.config.range_max_m)
         cast_ms.append(1e3 * (time.perf_counter() - t))
 
     ref_ms, agree = [], []
@@ -161,7 +161,7 @@ def main() -> None:
         t = time.perf_counter()
         ref = numpy_reference(world.truth, pos, dirs, model.config.range_max_m)
         ref_ms.append(1e3 * (time.perf_counter() - t))
-        fast = cast_rays(world.truth, pos, dirs, model.config.range_max_m)
+        fast = cast_rays(world.truth, pos, dirs, range_max_m=model.config.range_max_m)
         both = np.isfinite(ref) & np.isfinite(fast)
         agree.append(float(np.mean(np.abs(ref[both] - fast[both]) < 0.5)) if both.any() else 1.0)
 

@@ -31,7 +31,7 @@ sys.path[:0] = [str(_HERE), str(_HERE.parent / "test")]
 from bench_mapper import Surface, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
-from terrain_mapping.gmm import GmmError, _split_component, fit_gmm  # noqa: E402
+from terrain_mapping.core.gmm import GmmError, _split_component, fit_gmm  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
 

@@ -21,9 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pyproj import Geod
 
-from terrain_mapping.config import param, validate
-from terrain_mapping.errors import ConfigError
-from terrain_mapping.geo import MapFrame
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.domain.geo import MapFrame
 
 __all__ = ["FlightConfig", "Flight"]
 

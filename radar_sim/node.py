@@ -22,6 +22,7 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -29,21 +30,18 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
 from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
 
-from radar_sim.radar import RadarConfig, RadarModel, RadarScanData
-from radar_sim.scenario_terrain import build_scenario_terrain
-from terrain_mapping.config import param, validate
-from terrain_mapping.conversions import array_to_pointcloud2
-from terrain_mapping.errors import ScenarioError, TerrainMappingError
-from terrain_mapping.recorder import qos_for_topic
-from terrain_mapping.ros_main import spin_node
-from terrain_mapping.ros_params import declare_config
+from radar_sim.radar import RadarConfig, RadarModel
+from radar_sim.scenario_terrain import load_scenario_terrain
+from terrain_mapping.core.modes import RUN_MODES, RunMode
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import radar_scan_msg
+from terrain_mapping.ros.node_main import spin_node
+from terrain_mapping.ros.params import declare_config
 
-__all__ = ["RadarSimNode", "SimConfig", "radar_scan_msg", "main"]
+__all__ = ["LockstepTimeout", "RadarSimNode", "SimConfig", "main"]
 
-SCAN_TOPIC = "/radar/scan"
-POINTS_TOPIC = "/radar/points"
-COMMAND_TOPIC = "/scan_controller/command"
-CLOCK_TOPIC = "/clock"
 
 
 class LockstepTimeout(TerrainMappingError):
@@ -55,14 +53,14 @@ class SimConfig:
     """How the node runs the radar (its ROS parameters besides ``radar.*``)."""
 
     scenario_file: str = param("", "scenario YAML whose terrain: and flight: sections define the world")
-    mode: str = param(
+    mode: RunMode = param(
         "lockstep",
         "lockstep (wait for each command) or realtime (4 Hz wall clock)",
-        choices=("lockstep", "realtime"),
+        choices=RUN_MODES,
     )
     scans: int = param(100, "scans to publish; 0 = until stopped", low=0, high=10_000_000)
     wait_for_subscribers: int = param(
-        1, "readers of /radar/scan to wait for before scan 0", low=0, high=100
+        1, f"readers of {topics.RADAR_SCAN} to wait for before scan 0", low=0, high=100
     )
     command_timeout_s: float = param(
         30.0,
@@ -75,28 +73,6 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         validate(self)
-
-
-def radar_scan_msg(scan: RadarScanData, frame_id: str = "map") -> RadarScan:
-    """Build the RadarScan message of one simulated scan (stamp = scan time)."""
-    msg = RadarScan()
-    sec = int(scan.stamp_s)
-    msg.header.stamp.sec = sec
-    msg.header.stamp.nanosec = min(round((scan.stamp_s - sec) * 1e9), 999_999_999)
-    msg.header.frame_id = frame_id
-    msg.scan_id = int(scan.scan_id)
-    msg.azimuth_limit_deg = float(scan.azimuth_limit_deg)
-    msg.look_azimuth_deg = float(scan.look_azimuth_deg)
-    msg.pattern_step = int(scan.pattern_step)
-    msg.platform_position.x, msg.platform_position.y, msg.platform_position.z = (
-        float(v) for v in scan.platform_xyz
-    )
-    msg.platform_latitude_deg = float(scan.platform_lat)
-    msg.platform_longitude_deg = float(scan.platform_lon)
-    msg.platform_altitude_m = float(scan.platform_alt)
-    msg.heading_deg = float(scan.heading_deg)
-    msg.points = array_to_pointcloud2(scan.points, header=msg.header)
-    return msg
 
 
 class RadarSimNode(Node):
@@ -116,7 +92,7 @@ class RadarSimNode(Node):
         model: RadarModel | None = None,
         sim_config: SimConfig | None = None,
         raise_on_failure: bool = False,
-        **kwargs,
+        **kwargs: Any,
     ) -> None:
         super().__init__("radar_sim", **kwargs)
         self._raise_on_failure = raise_on_failure
@@ -133,11 +109,18 @@ class RadarSimNode(Node):
         self.failed = False
         self.started = False
         self._last_published_wall = 0.0
-        self._scan_pub = self.create_publisher(RadarScan, SCAN_TOPIC, qos_for_topic(SCAN_TOPIC))
-        self._points_pub = self.create_publisher(PointCloud2, POINTS_TOPIC, qos_for_topic(POINTS_TOPIC))
-        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, qos_for_topic(CLOCK_TOPIC))
+        self._scan_pub = self.create_publisher(
+            RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
+        )
+        self._points_pub = self.create_publisher(
+            PointCloud2, topics.RADAR_POINTS, topics.qos_for_topic(topics.RADAR_POINTS)
+        )
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.qos_for_topic(topics.CLOCK))
         self.create_subscription(
-            AzimuthCommand, COMMAND_TOPIC, self._on_command, qos_for_topic(COMMAND_TOPIC, role="loop")
+            AzimuthCommand,
+            topics.AZIMUTH_COMMAND,
+            self._on_command,
+            topics.qos_for_topic(topics.AZIMUTH_COMMAND, role="loop"),
         )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim.mode == "realtime":
@@ -153,17 +136,16 @@ class RadarSimNode(Node):
                 "radar_sim needs the parameter sim.scenario_file (a scenario YAML with "
                 "terrain: and flight:) when no model is injected"
             )
-        from terrain_mapping.scenario import load_scenario
-
-        scenario = load_scenario(self.sim.scenario_file)
-        world = build_scenario_terrain(scenario.terrain, scenario.flight)
+        world = load_scenario_terrain(self.sim.scenario_file)
+        if world.flight is None:
+            raise ScenarioError(f"{self.sim.scenario_file}: radar_sim needs a flight: section")
         return RadarModel(world.truth, world.flight, radar_config)
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_next(self) -> None:
         scan = self.model.scan(self.next_scan, self.limit_deg)
         clock = ClockMsg()
-        msg = radar_scan_msg(scan, self.sim.frame_id)
+        msg = radar_scan_msg(scan, frame_id=self.sim.frame_id)
         clock.clock = msg.header.stamp
         self._clock_pub.publish(clock)
         self._scan_pub.publish(msg)

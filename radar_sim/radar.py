@@ -35,15 +35,14 @@ from numpy.typing import NDArray
 
 from radar_sim.flight import Flight
 from radar_sim.truth import BLOCK_CELLS, TruthSurface
-from terrain_mapping.config import param, validate
-from terrain_mapping.errors import ConfigError
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.domain.radar_scan import POINT_DTYPE, RadarScanData
 
-__all__ = ["POINT_DTYPE", "RadarConfig", "RadarScanData", "RadarModel", "cast_rays", "look_azimuth_deg"]
+__all__ = ["RadarConfig", "RadarModel", "cast_rays", "look_azimuth_deg"]
 
 logger = logging.getLogger(__name__)
 
-#: The points of a scan: map-frame metres (z = MSL) and 1-σ errors in metres.
-POINT_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("sigma_h", "<f4"), ("sigma_v", "<f4")])
 
 
 @dataclass(frozen=True)
@@ -79,29 +78,6 @@ class RadarConfig:
                 f"RadarConfig.initial_limit_deg = {self.initial_limit_deg} exceeds "
                 f"max_limit_deg = {self.max_limit_deg}"
             )
-
-
-@dataclass(frozen=True)
-class RadarScanData:
-    """One scan: when, where from, where it looked, and its points (see :data:`POINT_DTYPE`).
-
-    ``look_azimuth_deg`` and ``azimuth_limit_deg`` are relative to the heading (negative = left);
-    ``platform_xyz`` is map-frame metres (z = MSL); ``platform_lat/lon`` degrees, ``platform_alt`` MSL metres;
-    ``heading_deg`` compass degrees.
-    """
-
-    scan_id: int
-    stamp_s: float
-    azimuth_limit_deg: float
-    look_azimuth_deg: float
-    pattern_step: int
-    platform_xyz: tuple[float, float, float]
-    platform_lat: float
-    platform_lon: float
-    platform_alt: float
-    heading_deg: float
-    points: NDArray[np.void]
-    n_beams: int
 
 
 def look_azimuth_deg(scan_id: int, limit_deg: float) -> tuple[int, float]:
@@ -273,7 +249,7 @@ def _cast_kernel(z, bmax, x0, y0, h, nb, zmin, zmax, ox, oy, oz, dirs, tmax, out
 
 
 def cast_rays(
-    truth: TruthSurface, origin: NDArray[np.float64], directions: NDArray[np.float64], range_max_m: float
+    truth: TruthSurface, origin: NDArray[np.float64], directions: NDArray[np.float64], *, range_max_m: float
 ) -> NDArray[np.float64]:
     """Slant range of each beam's first crossing of the truth raster.
 
@@ -369,7 +345,7 @@ class RadarModel:
         az, dep = self.beam_angles(look)
         cos_dep = np.cos(dep)
         dirs = np.stack([cos_dep * np.sin(az), cos_dep * np.cos(az), -np.sin(dep)], axis=1)
-        rng_t = cast_rays(self.truth, pos, dirs, c.range_max_m)
+        rng_t = cast_rays(self.truth, pos, dirs, range_max_m=c.range_max_m)
         noise = np.random.default_rng([c.seed, int(scan_id)]).standard_normal((self.n_beams, 3))
         hit = np.isfinite(rng_t)
         r, a, e = rng_t[hit], az[hit], dep[hit]

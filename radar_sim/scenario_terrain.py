@@ -2,7 +2,7 @@
 
 The preloaded map is the source alone, resampled onto 1″ posts; the truth is the source plus the
 scenario's changes, in the post grid's map frame; the flight flies over it. Bad sections raise
-:class:`~terrain_mapping.errors.ScenarioError` naming the key, the value and what is allowed.
+:class:`~terrain_mapping.domain.errors.ScenarioError` naming the key, the value and what is allowed.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,13 +18,19 @@ from numpy.typing import NDArray
 
 from radar_sim.flight import Flight, FlightConfig
 from radar_sim.truth import Block, Mound, TerrainChange, TruthSurface
-from terrain_mapping.config import from_mapping
-from terrain_mapping.dem import DemRaster
-from terrain_mapping.errors import ConfigError, DemError, ScenarioError
-from terrain_mapping.post_grid import PostGrid, resample_to_posts
-from terrain_mapping.terrain_sources import load_terrain
+from terrain_mapping.domain.config import from_mapping, read_scenario_file
+from terrain_mapping.domain.dem import DemRaster
+from terrain_mapping.domain.errors import ConfigError, DemError, ScenarioError
+from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
+from terrain_mapping.domain.terrain_sources import load_terrain
 
-__all__ = ["ScenarioTerrain", "parse_changes", "parse_flight", "build_scenario_terrain"]
+__all__ = [
+    "ScenarioTerrain",
+    "build_scenario_terrain",
+    "load_scenario_terrain",
+    "parse_changes",
+    "parse_flight",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -145,3 +152,21 @@ def build_scenario_terrain(
         "scenario terrain %s: %d x %d posts, %d change(s)", dem.source, grid.rows, grid.cols, len(changes)
     )
     return ScenarioTerrain(dem=dem, grid=grid, preload=preload, truth=truth, flight=fl, changes=changes)
+
+
+def load_scenario_terrain(path: str | Path) -> ScenarioTerrain:
+    """The world of a scenario YAML file: its ``terrain:`` and ``flight:`` sections, built.
+
+    The radar node needs only these two sections; the rest of the file (radar, mapper, controller) is
+    validated by the application that runs the scenario, and each node takes its own parameters.
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing, is not YAML, lacks a section, or holds an invalid one.
+    """
+    data = read_scenario_file(path)
+    for section in ("terrain", "flight"):
+        if not isinstance(data.get(section), Mapping):
+            raise ScenarioError(f"{path}: the {section!r} section is missing or not a mapping")
+    return build_scenario_terrain(data["terrain"], data["flight"])

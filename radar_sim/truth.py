@@ -38,11 +38,11 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from terrain_mapping.config import param, validate
-from terrain_mapping.dem import DemRaster, affine_apply
-from terrain_mapping.errors import ConfigError
-from terrain_mapping.geo import MapFrame
-from terrain_mapping.post_grid import PostGrid, sample_dem, sample_posts
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.dem import DemRaster, affine_apply
+from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.domain.geo import MapFrame
+from terrain_mapping.domain.post_grid import PostGrid, sample_dem, sample_posts
 
 __all__ = ["Mound", "Block", "TerrainChange", "TruthSurface", "BLOCK_CELLS"]
 
@@ -95,7 +95,7 @@ def _change_params(change: TerrainChange, frame: MapFrame) -> tuple[int, NDArray
 
 
 def _change_delta(
-    kind: int, p: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64]
+    kind: int, p: NDArray[np.float64], *, x: NDArray[np.float64], y: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     dx, dy = x - p[0], y - p[1]
     if kind == 0:
@@ -189,10 +189,10 @@ class TruthSurface:
     def __init__(
         self,
         raster: NDArray[np.float32],
+        *,
         x0: float,
         y0: float,
         spacing_m: float,
-        *,
         frame: MapFrame | None = None,
         dem: DemRaster | None = None,
         changes: Sequence[TerrainChange] = (),
@@ -203,10 +203,13 @@ class TruthSurface:
             raise ConfigError(f"truth raster spacing_m = {spacing_m} must be > 0")
         if changes and frame is None:
             raise ConfigError("terrain changes are given in lat/lon; pass the map frame to place them")
+        if dem is not None and frame is None:
+            raise ConfigError("the exact surface of a DEM is sampled in lat/lon; pass the map frame too")
         self.frame = frame
         self.x0, self.y0, self.spacing_m = float(x0), float(y0), float(spacing_m)
         self.changes = tuple(changes)
-        self._dem = dem
+        # The DEM and the frame that reaches it, together (both or neither; checked above).
+        self._exact: tuple[DemRaster, MapFrame] | None = (dem, frame) if dem is not None and frame else None
         self._change_xy = [_change_params(c, frame) for c in self.changes] if frame is not None else []
         raster = np.ascontiguousarray(raster, dtype=np.float32).copy()
         for kind, p in self._change_xy:
@@ -223,15 +226,16 @@ class TruthSurface:
     def from_array(
         cls,
         heights: ArrayLike,
+        *,
         x0: float,
         y0: float,
         spacing_m: float,
-        *,
         frame: MapFrame | None = None,
         changes: Sequence[TerrainChange] = (),
     ) -> TruthSurface:
         """A surface given by node heights, ``heights[i, j]`` at ``(x0 + j·spacing_m, y0 + i·spacing_m)``."""
-        return cls(np.asarray(heights, dtype=np.float32), x0, y0, spacing_m, frame=frame, changes=changes)
+        return cls(np.asarray(heights, dtype=np.float32), x0=x0, y0=y0, spacing_m=spacing_m, frame=frame,
+                   changes=changes)
 
     @classmethod
     def from_function(
@@ -248,7 +252,7 @@ class TruthSurface:
         ny = math.ceil((ymax - ymin) / spacing_m) + 1
         xx, yy = np.meshgrid(xmin + spacing_m * np.arange(nx), ymin + spacing_m * np.arange(ny))
         z = np.broadcast_to(np.asarray(func(xx, yy), dtype=np.float64), xx.shape)
-        return cls(z.astype(np.float32), xmin, ymin, spacing_m, frame=frame)
+        return cls(z.astype(np.float32), x0=xmin, y0=ymin, spacing_m=spacing_m, frame=frame)
 
     @classmethod
     def from_dem(
@@ -297,7 +301,7 @@ class TruthSurface:
             _COARSE,
             raster,
         )
-        return cls(raster, xmin, ymin, h, frame=frame, dem=dem, changes=changes)
+        return cls(raster, x0=xmin, y0=ymin, spacing_m=h, frame=frame, dem=dem, changes=changes)
 
     @classmethod
     def for_grid(
@@ -352,12 +356,12 @@ class TruthSurface:
         xx, yy = np.meshgrid(
             self.x0 + self.spacing_m * np.arange(j0, j1), self.y0 + self.spacing_m * np.arange(i0, i1)
         )
-        raster[i0:i1, j0:j1] += _change_delta(kind, p, xx, yy).astype(np.float32)
+        raster[i0:i1, j0:j1] += _change_delta(kind, p, x=xx, y=yy).astype(np.float32)
 
     def _delta(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.zeros(np.shape(x), dtype=np.float64)
         for kind, p in self._change_xy:
-            out += _change_delta(kind, p, x, y)
+            out += _change_delta(kind, p, x=x, y=y)
         return out
 
     def raster_height(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
@@ -379,9 +383,10 @@ class TruthSurface:
     def height(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         """Exact true height at map-frame points (any shape), metres MSL; NaN outside or on voids."""
         xa, ya = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
-        if self._dem is not None:
-            lat, lon, _ = self.frame.to_geodetic(xa, ya)
-            return sample_dem(self._dem, lon, lat, strict=True).astype(np.float64) + self._delta(xa, ya)
+        if self._exact is not None:
+            dem, frame = self._exact
+            lat, lon, _ = frame.to_geodetic(xa, ya)
+            return sample_dem(dem, lon, lat, strict=True).astype(np.float64) + self._delta(xa, ya)
         if not self._change_xy:
             return self.raster_height(xa, ya)
         # an array surface with changes: remove the changes' bilinear trace at the nodes, add them exactly
@@ -397,19 +402,20 @@ class TruthSurface:
 
     def heights_at_posts(self, grid: PostGrid) -> NDArray[np.float32]:
         """Exact true heights at every post of ``grid``, shape (rows, cols) float32, NaN = no data."""
-        if self._dem is None:
+        if self._exact is None:
             rr, cc = np.meshgrid(np.arange(grid.rows), np.arange(grid.cols), indexing="ij")
             x, y = grid.xy_of_cells(rr, cc)
             if self.frame is not None and self.frame != grid.frame:
                 lat, lon = grid.latlon_of_cells(rr, cc)
                 x, y, _ = self.frame.to_map(lat, lon)
             return self.height(x, y).astype(np.float32)
-        out = sample_posts(self._dem, grid, strict=True)
+        dem, frame = self._exact
+        out = sample_posts(dem, grid, strict=True)
         for kind, p in self._change_xy:
             rad = _change_radius(kind, p) + 1.0
             cx = p[0] + rad * np.array([-1, 1, 1, -1])
             cy = p[1] + rad * np.array([-1, -1, 1, 1])
-            lat, lon, _ = self.frame.to_geodetic(cx, cy)
+            lat, lon, _ = frame.to_geodetic(cx, cy)
             r0 = max(0, math.floor((grid.north_deg - lat.max()) / grid.dlat_deg))
             r1 = min(grid.rows, math.ceil((grid.north_deg - lat.min()) / grid.dlat_deg) + 1)
             c0 = max(0, math.floor((lon.min() - grid.west_deg) / grid.dlon_deg))
@@ -418,6 +424,6 @@ class TruthSurface:
                 continue
             rr, cc = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
             plat, plon = grid.latlon_of_cells(rr, cc)
-            x, y, _ = self.frame.to_map(plat, plon)
-            out[r0:r1, c0:c1] += _change_delta(kind, p, x, y).astype(np.float32)
+            x, y, _ = frame.to_map(plat, plon)
+            out[r0:r1, c0:c1] += _change_delta(kind, p, x=x, y=y).astype(np.float32)
         return out

@@ -9,21 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from typing import Any
 
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
 
 from scan_controller.policy import AzimuthDecision, ControllerConfig, make_policy
 from scan_controller.stats_input import controller_input
-from terrain_mapping.errors import TerrainMappingError
-from terrain_mapping.recorder import qos_for_topic
-from terrain_mapping.ros_main import spin_node
-from terrain_mapping.ros_params import declare_config
+from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import azimuth_command_msg, scan_stats_from_msg
+from terrain_mapping.ros.node_main import spin_node
+from terrain_mapping.ros.params import declare_config
 
 __all__ = ["ScanControllerNode", "main"]
-
-STATS_TOPIC = "/terrain/stats"
-COMMAND_TOPIC = "/scan_controller/command"
 
 
 class ScanControllerNode(Node):
@@ -36,29 +35,25 @@ class ScanControllerNode(Node):
         ``--ros-args`` still overrides them.
     """
 
-    def __init__(self, *, config: ControllerConfig | None = None, **kwargs) -> None:
+    def __init__(self, *, config: ControllerConfig | None = None, **kwargs: Any) -> None:
         super().__init__("scan_controller", **kwargs)
         overrides = dataclasses.asdict(config) if config is not None else None
         self.config = declare_config(self, ControllerConfig, overrides=overrides)
         self.policy = make_policy(self.config)
         self.commands_sent = 0
-        self._pub = self.create_publisher(AzimuthCommand, COMMAND_TOPIC, qos_for_topic(COMMAND_TOPIC))
+        self._pub = self.create_publisher(
+            AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
+        )
         self.create_subscription(
-            MapperStats, STATS_TOPIC, self._on_stats, qos_for_topic(STATS_TOPIC, role="loop")
+            MapperStats,
+            topics.MAPPER_STATS,
+            self._on_stats,
+            topics.qos_for_topic(topics.MAPPER_STATS, role="loop"),
         )
 
     def _on_stats(self, stats: MapperStats) -> None:
         try:
-            decision = self.policy.step(
-                controller_input(
-                    stats.scan_id,
-                    method=stats.method,
-                    points_filtered=stats.points_filtered,
-                    k_final=stats.k_final,
-                    gamma_max_mean=stats.gamma_max_mean,
-                    cells_updated=stats.cells_updated,
-                )
-            )
+            decision = self.policy.step(controller_input(scan_stats_from_msg(stats)))
         except TerrainMappingError as exc:
             # Answer with a hold: a lockstep radar waits for a command after every scan, and a
             # malformed stats message must not stall the loop until its timeout.
@@ -66,12 +61,7 @@ class ScanControllerNode(Node):
             decision = AzimuthDecision(
                 applies_from_scan=int(stats.scan_id) + 1, limit_deg=float(self.policy.limit_deg), rule="hold"
             )
-        cmd = AzimuthCommand()
-        cmd.header = stats.header
-        cmd.applies_from_scan = int(decision.applies_from_scan)
-        cmd.azimuth_limit_deg = float(decision.limit_deg)
-        cmd.rule = str(decision.rule)
-        self._pub.publish(cmd)
+        self._pub.publish(azimuth_command_msg(decision, header=stats.header))
         self.commands_sent += 1
 
 

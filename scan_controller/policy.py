@@ -52,8 +52,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
-from terrain_mapping.config import param, validate
-from terrain_mapping.errors import ConfigError, TerrainMappingError
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ConfigError, TerrainMappingError
 
 __all__ = [
     "ControllerConfig",
@@ -159,7 +159,7 @@ class ControllerInput:
     ----------
     scan_id : int
         0-based id of the scan the stats are for.
-    mean_gamma_max : float
+    gamma_max_mean : float
         Mean over the scan's points of the maximum posterior responsibility, in [0, 1] (1e-6 of
         rounding tolerated); NaN when the scan had no points or no model (baselines).
     cells_updated : int
@@ -167,7 +167,7 @@ class ControllerInput:
     """
 
     scan_id: int
-    mean_gamma_max: float
+    gamma_max_mean: float
     cells_updated: int
 
     def __post_init__(self) -> None:
@@ -176,11 +176,11 @@ class ControllerInput:
                 f"ControllerInput.cells_updated = {self.cells_updated!r} for scan {self.scan_id}; "
                 "it must be a whole number >= 0"
             )
-        g = float(self.mean_gamma_max)
+        g = float(self.gamma_max_mean)
         # The tolerance admits a float32 mean rounded an ulp past 1 on its way through a message.
         if not math.isnan(g) and not -_GAMMA_TOL <= g <= 1.0 + _GAMMA_TOL:
             raise ControllerInputError(
-                f"ControllerInput.mean_gamma_max = {self.mean_gamma_max!r} for scan {self.scan_id}; "
+                f"ControllerInput.gamma_max_mean = {self.gamma_max_mean!r} for scan {self.scan_id}; "
                 "a responsibility lies in [0, 1] (use NaN for a scan without points)"
             )
 
@@ -216,7 +216,7 @@ class AzimuthPolicy:
         self._limit = float(self.config.initial_limit_deg)
         self._last_change_scan = -1
         self._last_scan: int | None = None
-        # (mean_gamma_max, cells_updated) of the consecutive scans since the last change or gap.
+        # (gamma_max_mean, cells_updated) of the consecutive scans since the last change or gap.
         self._recent: deque[tuple[float, int]] = deque(maxlen=self._history_len())
 
     def _history_len(self) -> int:
@@ -249,7 +249,7 @@ class AzimuthPolicy:
             logger.info("scan ids jump from %d to %d; restarting the streaks", self._last_scan, k)
             self._recent.clear()
         self._last_scan = k
-        self._recent.append((float(inp.mean_gamma_max), int(inp.cells_updated)))
+        self._recent.append((float(inp.gamma_max_mean), int(inp.cells_updated)))
 
         c = self.config
         rule = self._step_rule()

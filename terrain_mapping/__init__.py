@@ -1,13 +1,22 @@
 """terrain_mapping: real-time airborne terrain mapping with a responsibility-based GMM.
 
-The package holds, from the bottom up:
+The package is a house of floors; a module imports only from its own floor or the floors below
+(``test/test_layers.py`` checks it on the import graph):
 
-* the shared map domain (errors, config, geodesy, DEM I/O, the post grid, terrain sources, message
-  conversions), imported by the simulator and the mapper alike;
-* the mapper core (GMM by BIC, nested refinement, update rules, baselines, the per-scan pipeline);
-* the application on top (closed loop, ROS graph runner, recorder, player, metrics, report, CLI).
+* :mod:`terrain_mapping.domain`: errors, typed configs, geodesy, DEM I/O, the post grid, terrain sources,
+  roughness, and the radar → mapper contract (point layout, one scan);
+* :mod:`terrain_mapping.core`: the mapper (GMM by BIC, nested refinement, update rules, baselines, the
+  per-scan pipeline, its point filter and statistics), ROS-free;
+* :mod:`terrain_mapping.ros`: topic names and QoS roles, message conversions, ROS parameters, the node
+  skeleton, the bag type store;
+* :mod:`terrain_mapping.nodes` (the ``terrain_mapper`` node), beside the top-level packages ``radar_sim``
+  and ``scan_controller`` on the same floor;
+* :mod:`terrain_mapping.app`: scenarios, the closed loop, run records, the graph runner, recorder and
+  player, replay, metrics and report;
+* :mod:`terrain_mapping.experiments`: the paper's tables and figures;
+* :mod:`terrain_mapping.cli`: the ``terrain-mapping`` command.
 
-Submodules are imported explicitly (``from terrain_mapping.gmm import fit_gmm_bic``); importing the
+Submodules are imported explicitly (``from terrain_mapping.core.gmm import fit_gmm_bic``); importing the
 package itself is cheap and never imports rclpy.
 """
 

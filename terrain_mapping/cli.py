@@ -17,12 +17,16 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from terrain_mapping.errors import TerrainMappingError
-from terrain_mapping.progress import ProgressBar
+from terrain_mapping.app.progress import ProgressBar
+from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.ros import topics
+
+if TYPE_CHECKING:  # the commands import the application lazily, so --help stays fast
+    from terrain_mapping.app.scenario import Scenario
 
 __all__ = ["main"]
 
@@ -32,7 +36,7 @@ DEMO_CONFIG = "demo.yaml"
 
 
 def _config_path(name: str) -> Path:
-    from terrain_mapping.scenario import DEFAULT_CONFIG_DIR
+    from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR
 
     path = Path(name)
     if path.is_file():
@@ -41,7 +45,7 @@ def _config_path(name: str) -> Path:
     return candidate if candidate.is_file() else path
 
 
-def _apply_sets(scenario, sets: list[str]):
+def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
     """Apply ``--set section.key=value`` overrides to a scenario (values parsed as YAML)."""
     sections: dict[str, Any] = {}
     top: dict[str, Any] = {}
@@ -60,8 +64,10 @@ def _apply_sets(scenario, sets: list[str]):
     return scenario.with_overrides(**sections, **top) if sections or top else scenario
 
 
-def _print_summary(metrics: dict[str, Any], out: Path, wall_s: float, sim_s: float, extra: str = "") -> None:
-    from terrain_mapping.report import summary_table
+def _print_summary(
+    metrics: dict[str, Any], out: Path, *, wall_s: float, sim_s: float, extra: str = ""
+) -> None:
+    from terrain_mapping.app.report import summary_table
 
     print()
     print(summary_table(metrics))
@@ -78,10 +84,10 @@ def _print_summary(metrics: dict[str, Any], out: Path, wall_s: float, sim_s: flo
 EXIT_INTERRUPTED = 130
 
 
-def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[str, Any], bool]:
+def _run(scenario: Scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[str, Any], bool]:
     """Run ``scenario`` and write its outputs; returns (metrics, whether Ctrl-C cut the run short)."""
-    from terrain_mapping.closed_loop import build_world, run_closed_loop
-    from terrain_mapping.run_report import write_run_outputs
+    from terrain_mapping.app.closed_loop import build_world, run_closed_loop
+    from terrain_mapping.app.run_report import write_run_outputs
 
     out.mkdir(parents=True, exist_ok=True)
     print(
@@ -101,7 +107,7 @@ def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[st
             record = run_closed_loop(scenario, world, progress=bar)
             wall = time.monotonic() - t0
         else:
-            from terrain_mapping.graph import run_graph
+            from terrain_mapping.app.graph import run_graph
 
             run = run_graph(scenario, out, processes=processes, world=world, progress=bar)
             record, wall = run.record, run.wall_s
@@ -122,18 +128,18 @@ def _run(scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[st
         bar.close()
     info["wall_s"] = wall
     info["scans_completed"] = len(record.scans)
-    metrics = write_run_outputs(out, scenario, world.terrain, record, extra=info)
+    metrics = write_run_outputs(out, scenario, terrain=world.terrain, record=record, extra=info)
     sim_s = len(record.scans) * scenario.radar.scan_period_s
-    _print_summary(metrics, out, wall, sim_s)
+    _print_summary(metrics, out, wall_s=wall, sim_s=sim_s)
     return metrics, interrupted
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from terrain_mapping.closed_loop import build_world
-    from terrain_mapping.replay import replay_bag
-    from terrain_mapping.report import summary_table
-    from terrain_mapping.run_report import write_run_outputs
-    from terrain_mapping.scenario import load_scenario
+    from terrain_mapping.app.closed_loop import build_world
+    from terrain_mapping.app.replay import replay_bag
+    from terrain_mapping.app.report import summary_table
+    from terrain_mapping.app.run_report import write_run_outputs
+    from terrain_mapping.app.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
     out = Path(args.out)
@@ -149,7 +155,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     record = replay_bag(out / "bag", alt, world=world)
     alt_out = out / f"replay_{other}"
     metrics = write_run_outputs(
-        alt_out, alt, world.terrain, record, extra={"layout": "replay", "bag": str(out / "bag")}
+        alt_out,
+        alt,
+        terrain=world.terrain,
+        record=record,
+        extra={"layout": "replay", "bag": str(out / "bag")},
     )
     print(f"\nthe same scans replayed from the bag with update_rule={other} (outputs in {alt_out}/):\n")
     paper["method"] = f"{paper['method']} ({scenario.mapper.update_rule})"
@@ -159,7 +169,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from terrain_mapping.scenario import load_scenario
+    from terrain_mapping.app.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
     _, interrupted = _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
@@ -167,10 +177,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from terrain_mapping.closed_loop import build_world
-    from terrain_mapping.replay import replay_bag, scenario_from_bag
-    from terrain_mapping.run_report import write_run_outputs
-    from terrain_mapping.scenario import load_scenario
+    from terrain_mapping.app.closed_loop import build_world
+    from terrain_mapping.app.replay import replay_bag, scenario_from_bag
+    from terrain_mapping.app.run_report import write_run_outputs
+    from terrain_mapping.app.scenario import load_scenario
 
     bag = Path(args.bag)
     scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
@@ -186,10 +196,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         bar.close()
     wall = time.monotonic() - t0
     metrics = write_run_outputs(
-        out, scenario, world.terrain, record, extra={"layout": "replay", "bag": str(bag), "wall_s": wall}
+        out,
+        scenario,
+        terrain=world.terrain,
+        record=record,
+        extra={"layout": "replay", "bag": str(bag), "wall_s": wall},
     )
     _print_summary(
-        metrics, out, wall, len(record.scans) * scenario.radar.scan_period_s, f" (replay of {bag})"
+        metrics,
+        out,
+        wall_s=wall,
+        sim_s=len(record.scans) * scenario.radar.scan_period_s,
+        extra=f" (replay of {bag})",
     )
     return 0
 
@@ -246,7 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_sets(p)
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("replay", help="feed a bag's /radar/scan through a mapper and controller, and report")
+    p = sub.add_parser(
+        "replay", help=f"feed a bag's {topics.RADAR_SCAN} through a mapper and controller, and report"
+    )
     p.add_argument("bag", help="rosbag2 directory (or .mcap file with --config)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--config", help="scenario YAML (default: the scenario recorded in the bag)")

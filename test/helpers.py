@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 
-from terrain_mapping.closed_loop import build_world
-from terrain_mapping.graph import GraphRun, run_graph
-from terrain_mapping.scenario import load_scenario
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.app.graph import GraphRun, run_graph
+from terrain_mapping.app.scenario import load_scenario
+from terrain_mapping.core.scan_stats import ScanStats
 
-from .test_radar_node import SMALL
+REPO = Path(__file__).resolve().parent.parent
+SMALL = REPO / "config" / "test_small.yaml"
+
 
 
 def small_scenario_fixtures():
@@ -35,6 +39,6 @@ def run_lockstep_graph(scenario, terrain, out_dir: Path) -> GraphRun:
     return run_graph(scenario, out_dir, world=build_world(scenario, terrain=terrain), timeout_s=120)
 
 
-def without_runtime(stats: dict) -> dict:
-    """Mapper stats without ``processing_ms``, the one field a rerun does not reproduce."""
-    return {k: v for k, v in stats.items() if k != "processing_ms"}
+def without_runtime(stats: ScanStats) -> ScanStats:
+    """Mapper stats with ``processing_ms`` zeroed, the one field a rerun does not reproduce."""
+    return dataclasses.replace(stats, processing_ms=0.0)

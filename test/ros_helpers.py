@@ -37,3 +37,25 @@ def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], timeo
             return False
         executor.spin_once(timeout_sec=0.05)
     return True
+
+
+@contextmanager
+def ros_session() -> Iterator[tuple]:
+    """``private_ros`` that also destroys the nodes it spun.
+
+    ``private_ros`` shuts the executor down first, and ``Executor.shutdown()`` forgets the executor's
+    nodes, so they were never destroyed: their DDS participant lived on until garbage collection, and
+    its transient-local publishers replayed old messages to the next test's late joiners (a probe of
+    /terrain/elevation received the maps of four earlier tests' mappers).
+    """
+    with private_ros() as (context, executor):
+        try:
+            yield context, executor
+        finally:
+            for node in executor.get_nodes():
+                node.destroy_node()
+
+
+def spin_for(executor, seconds: float) -> None:
+    """Spin for a bounded time (to give a message that must be ignored the chance to act)."""
+    spin_until(executor, lambda: False, timeout_s=seconds)

@@ -13,10 +13,10 @@ import pytest
 import rasterio
 import yaml
 
+from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.cli import main
-from terrain_mapping.scenario import load_scenario
 
-from .test_radar_node import REPO, SMALL
+from .helpers import REPO, SMALL
 
 CLI = Path(sys.executable).with_name("terrain-mapping")
 

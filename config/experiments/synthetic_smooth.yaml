@@ -1,4 +1,4 @@
-# Synthetic smooth terrain (terrain_mapping.terrain_sources.synthetic_terrain; the paper's
+# Synthetic smooth terrain (terrain_mapping.domain.terrain_sources.synthetic_terrain; the paper's
 # Yeonggwang-Gimje class) for Tables 7-8 and Fig. 11. The synthetic DEMs span
 # 35.865-36.135 N, 127.83-128.17 E (~30 x 30 km of 1" posts around 36 N 128 E). The flight starts
 # ~7 km south-west of the centre and flies heading 40 deg towards it; the 100 scans (6.25 km) stay

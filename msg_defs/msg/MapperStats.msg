@@ -14,6 +14,7 @@ float64 bic_final                   # BIC of the final model on the window point
 float64 gamma_max_mean              # mean of gamma_max over this scan's filtered points, [0, 1]; 0 if none
 float64 gamma_max_min               # minimum gamma_max over this scan's filtered points, [0, 1]; 0 if none
 float64 gamma_max_max               # maximum gamma_max over this scan's filtered points, [0, 1]; 0 if none
+bool gamma_valid                    # the gamma_max_* fields describe this scan (a GMM was fitted and the scan had filtered points)
 uint32 cells_updated                # map cells changed by this scan, count
 float64 processing_ms               # mapper compute time for this scan, milliseconds (wall clock)
 string method                       # gmm | averaging | kmeans

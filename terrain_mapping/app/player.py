@@ -1,0 +1,91 @@
+"""Republish a recorded bag's messages raw: the project's ``ros2 bag play``.
+
+Messages are read with rosbags (MCAP or SQLite rosbag2 directories, or a bare ``.mcap`` file) and
+published as the CDR bytes stored in the bag, on publishers of the recorded types, so no decoding happens
+on the way. Pace: the recorded pace scaled by ``rate`` (1.0 = as recorded), or ``rate=None`` — as fast as
+the consumer keeps up, with every publisher waiting for its subscribers first (reliable, deep queue).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+
+from terrain_mapping.domain.errors import BagError
+from terrain_mapping.ros.bag_types import iter_raw_messages, open_bag
+from terrain_mapping.ros.topics import import_message_class, qos_for_topic
+
+__all__ = ["BagPlayer"]
+
+log = logging.getLogger(__name__)
+
+
+class BagPlayer:
+    """Publish a bag's messages on ``node``, raw.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        Owner of the publishers; the caller spins it (see :meth:`play`'s ``spin_once``).
+    bag : path
+        rosbag2 directory or ``.mcap`` file.
+    topics : iterable of str, optional
+        Only these topics (default: all in the bag).
+    rate : float or None
+        Playback speed relative to the recording; ``None`` publishes as fast as possible.
+    """
+
+    def __init__(
+        self, node: Node, bag: str | Path, *, topics: Iterable[str] | None = None, rate: float | None = 1.0
+    ) -> None:
+        if rate is not None and not rate > 0:
+            raise BagError(f"playback rate must be > 0 or None (as fast as possible), got {rate}")
+        self._node = node
+        self._reader = open_bag(bag)
+        self._topics = (
+            list(topics) if topics is not None else sorted({c.topic for c in self._reader.connections})
+        )
+        missing = [t for t in self._topics if t not in {c.topic for c in self._reader.connections}]
+        if missing:
+            raise BagError(f"bag {bag} has no topic(s) {', '.join(missing)}")
+        self.rate = rate
+        self.published = 0
+        self._publishers: dict[str, Publisher] = {}
+        for conn in self._reader.connections:
+            if conn.topic in self._topics and conn.topic not in self._publishers:
+                self._publishers[conn.topic] = node.create_publisher(
+                    import_message_class(conn.msgtype), conn.topic, qos_for_topic(conn.topic)
+                )
+
+    def subscriber_counts(self) -> dict[str, int]:
+        """Matched subscribers per played topic (wait on these before :meth:`play`)."""
+        return {t: p.get_subscription_count() for t, p in self._publishers.items()}
+
+    def play(self, spin_once: Callable[[float], None] | None = None) -> int:
+        """Publish every message; ``spin_once(timeout_s)`` is called between messages. Returns the count."""
+        first_bag_ns = None
+        start_wall = time.monotonic()
+        for topic, _type, t_ns, raw in iter_raw_messages(self._reader, self._topics):
+            if self.rate is not None:
+                first_bag_ns = t_ns if first_bag_ns is None else first_bag_ns
+                due = start_wall + (t_ns - first_bag_ns) / 1e9 / self.rate
+                while (wait := due - time.monotonic()) > 0:
+                    if spin_once is not None:
+                        spin_once(min(wait, 0.05))
+                    else:
+                        time.sleep(min(wait, 0.05))
+            self._publishers[topic].publish(raw)
+            self.published += 1
+            if spin_once is not None:
+                spin_once(0.0)
+        return self.published
+
+    def close(self) -> None:
+        self._reader.close()
+        for pub in self._publishers.values():
+            self._node.destroy_publisher(pub)

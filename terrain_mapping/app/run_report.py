@@ -1,0 +1,98 @@
+"""The outputs of a run (DESIGN §9): metrics.json, map_before.tif, map_after.tif, figures, parameters.
+
+One function, :func:`write_run_outputs`, scores a :class:`~terrain_mapping.app.run_record.RunRecord` against
+the scenario's truth and writes everything a user looks at, whether the run came from the pure loop, the
+graph or a replayed bag.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from radar_sim.scenario_terrain import ScenarioTerrain
+from terrain_mapping.app.metrics import compute_metrics, write_metrics
+from terrain_mapping.app.report import plot_error_maps, plot_scan_panel, plot_terrain_updates
+from terrain_mapping.app.run_record import RunRecord
+from terrain_mapping.app.scenario import Scenario
+from terrain_mapping.domain.dem import write_geotiff
+from terrain_mapping.domain.post_grid import PostGrid
+
+__all__ = ["grid_extent_m", "write_run_outputs"]
+
+
+def grid_extent_m(grid: PostGrid) -> tuple[float, float, float, float]:
+    """Outer cell edges of the grid in the map frame, (x_min, x_max, y_min, y_max) metres.
+
+    The post grid is geographic; over a map of a few tens of km it is a near-rectangle in the local
+    azimuthal-equidistant frame, so the bounding box of its edge midpoints is used for display.
+    """
+    r_mid, c_mid = (grid.rows - 1) / 2.0, (grid.cols - 1) / 2.0
+    rows = np.array([-0.5, grid.rows - 0.5, r_mid, r_mid])
+    cols = np.array([c_mid, c_mid, -0.5, grid.cols - 0.5])
+    x, y = grid.xy_of_cells(rows, cols)
+    return float(x[2]), float(x[3]), float(y[1]), float(y[0])
+
+
+def write_run_outputs(
+    out_dir: str | Path,
+    scenario: Scenario,
+    *,
+    terrain: ScenarioTerrain,
+    record: RunRecord,
+    truth_posts: NDArray[np.float32] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Score ``record`` and write the run's outputs into ``out_dir``; returns the metrics.
+
+    Files: ``metrics.json`` (exactly the keys of DESIGN §9), ``run_info.json`` (``extra``: wall time,
+    layout, message counts), ``scenario.yaml`` (the resolved parameters), ``map_before.tif`` and
+    ``map_after.tif`` (elevation, EPSG:4326 posts), ``figures/terrain_updates.png`` (paper Fig. 5),
+    ``figures/scan_panel.png`` (Fig. 6) and ``figures/error_maps.png``.
+    """
+    out = Path(out_dir)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    grid = terrain.grid
+    truth = truth_posts if truth_posts is not None else terrain.truth.heights_at_posts(grid)
+    metrics = compute_metrics(record.metrics_input(terrain.preload, truth))
+    write_metrics(out / "metrics.json", metrics)
+    (out / "run_info.json").write_text(json.dumps(extra or {}, indent=2, default=str) + "\n")
+    (out / "scenario.yaml").write_text(scenario.to_yaml())
+    final = record.final_map(terrain.preload)
+    write_geotiff(out / "map_before.tif", terrain.preload, transform=grid.transform, crs=grid.crs)
+    write_geotiff(out / "map_after.tif", final, transform=grid.transform, crs=grid.crs)
+
+    extent = grid_extent_m(grid)
+    rows, cols, _, _ = record.all_updates()
+    cells = np.unique(np.column_stack((rows, cols)), axis=0) if rows.size else np.empty((0, 2), np.int64)
+    ux, uy = grid.xy_of_cells(cells[:, 0], cells[:, 1]) if cells.size else (np.empty(0), np.empty(0))
+    flight = np.array([s.platform_xyz[:2] for s in record.scans]) if record.scans else None
+    plot_terrain_updates(
+        figs / "terrain_updates.png",
+        final,
+        extent,
+        updated_xy=np.column_stack((ux, uy)),
+        flight_xy=flight,
+        title=f"{scenario.name}: updated cells along the flight path",
+    )
+    plot_scan_panel(
+        figs / "scan_panel.png",
+        record.scans,
+        tau_gamma=scenario.mapper.tau_gamma,
+        title=f"{scenario.name}: mapping performance per scan",
+    )
+    plot_error_maps(
+        figs / "error_maps.png",
+        preload=terrain.preload,
+        final=final,
+        truth=truth,
+        observed=record.observed,
+        extent_m=extent,
+        title=f"{scenario.name}: |map − truth| over the observed cells",
+    )
+    return metrics

@@ -1,0 +1,156 @@
+"""Scenario YAML files (DESIGN §9): load, validate, resolve seeds, and dump the resolved parameters.
+
+Fixed keys: ``terrain`` (source, seed, changes), ``flight``, ``radar``, ``mapper``, ``scans``, ``seed``.
+Our own keys beside them: ``name``, ``controller`` (the scan controller's thresholds), ``mode``
+(``lockstep`` | ``realtime``) and ``realtime_duration_s``.
+
+The top-level ``seed`` seeds the radar's measurement errors and the mapper's EM initialisation unless
+their sections set ``seed`` themselves, so one number reproduces a run.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import yaml
+
+from radar_sim.radar import RadarConfig
+from scan_controller.policy import ControllerConfig
+from terrain_mapping.core.mapper import MapperConfig
+from terrain_mapping.core.modes import RUN_MODES, RunMode
+from terrain_mapping.domain.config import from_mapping, read_scenario_file
+from terrain_mapping.domain.errors import ConfigError, ScenarioError
+
+__all__ = ["Scenario", "load_scenario", "scenario_from_mapping", "DEFAULT_CONFIG_DIR"]
+
+DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+_KEYS = {
+    "name",
+    "terrain",
+    "flight",
+    "radar",
+    "mapper",
+    "controller",
+    "scans",
+    "seed",
+    "mode",
+    "realtime_duration_s",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. ``terrain`` and ``flight`` stay mappings (radar_sim parses them)."""
+
+    name: str
+    terrain: dict[str, Any]
+    flight: dict[str, Any]
+    radar: RadarConfig
+    mapper: MapperConfig
+    controller: ControllerConfig
+    scans: int
+    seed: int
+    mode: RunMode = "lockstep"
+    realtime_duration_s: float = 0.0
+
+    def resolved(self) -> dict[str, Any]:
+        """The full parameter set as plain data (written next to every run's outputs)."""
+        return {
+            "name": self.name,
+            "terrain": copy.deepcopy(self.terrain),
+            "flight": copy.deepcopy(self.flight),
+            "radar": dataclasses.asdict(self.radar),
+            "mapper": dataclasses.asdict(self.mapper),
+            "controller": dataclasses.asdict(self.controller),
+            "scans": self.scans,
+            "seed": self.seed,
+            "mode": self.mode,
+            "realtime_duration_s": self.realtime_duration_s,
+        }
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.resolved(), sort_keys=False)
+
+    def with_overrides(self, **sections: Any) -> Scenario:
+        """A copy with some section keys replaced, e.g. ``mapper={"update_rule": "fuse"}``."""
+        data = self.resolved()
+        new_seed = sections.get("seed")
+        if new_seed is not None and new_seed != self.seed:
+            # The sections' seeds were resolved from the top-level seed unless a file set them apart:
+            # follow the new top-level seed wherever they still equal the old one.
+            for name in ("radar", "mapper"):
+                if data[name]["seed"] == self.seed and "seed" not in dict(sections.get(name) or {}):
+                    data[name]["seed"] = new_seed
+        for key, value in sections.items():
+            if isinstance(data.get(key), dict) and isinstance(value, Mapping):
+                data[key].update(value)
+            else:
+                data[key] = value
+        return scenario_from_mapping(data)
+
+
+def _section(data: Mapping[str, Any], key: str) -> dict[str, Any]:
+    value = data.get(key) or {}
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f"scenario key {key!r} must be a mapping, got {value!r}")
+    return dict(value)
+
+
+def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
+    """Validate a scenario given as a mapping (a parsed YAML document)."""
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{where}: a scenario is a YAML mapping, got {type(data).__name__}")
+    unknown = sorted(set(data) - _KEYS)
+    if unknown:
+        raise ScenarioError(
+            f"{where}: unknown key(s) {', '.join(unknown)}; known keys: {', '.join(sorted(_KEYS))}"
+        )
+    for required in ("terrain", "flight"):
+        if required not in data:
+            raise ScenarioError(f"{where}: the {required!r} section is missing")
+    seed = data.get("seed", 0)
+    scans = data.get("scans", 100)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"{where}: seed = {seed!r} must be a whole number >= 0")
+    if isinstance(scans, bool) or not isinstance(scans, int) or not 1 <= scans <= 1_000_000:
+        raise ScenarioError(f"{where}: scans = {scans!r} must be a whole number in [1, 1000000]")
+    mode = data.get("mode", "lockstep")
+    if mode not in RUN_MODES:
+        raise ScenarioError(f"{where}: mode = {mode!r}; use {' or '.join(RUN_MODES)}")
+    radar = _section(data, "radar")
+    mapper = _section(data, "mapper")
+    radar.setdefault("seed", seed)
+    mapper.setdefault("seed", seed)
+    try:
+        return Scenario(
+            name=str(data.get("name", "scenario")),
+            terrain=_section(data, "terrain"),
+            flight=_section(data, "flight"),
+            radar=from_mapping(RadarConfig, radar, where=f"{where}: radar"),
+            mapper=from_mapping(MapperConfig, mapper, where=f"{where}: mapper"),
+            controller=from_mapping(
+                ControllerConfig, _section(data, "controller"), where=f"{where}: controller"
+            ),
+            scans=scans,
+            seed=seed,
+            mode=cast(RunMode, mode),  # checked against RUN_MODES above
+            realtime_duration_s=float(data.get("realtime_duration_s", 0.0)),
+        )
+    except (ConfigError, TypeError) as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file.
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing, is not YAML, or holds an invalid scenario (the message names the key).
+    """
+    return scenario_from_mapping(read_scenario_file(path), where=str(path))

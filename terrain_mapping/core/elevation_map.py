@@ -1,0 +1,277 @@
+"""The refined elevation map and its update rules: the paper's ``replace`` and our ``fuse``.
+
+Layers (float32, shape ``(rows, cols)``, row 0 = north, heights metres MSL):
+
+- ``elevation``: the preloaded map, then the refined heights; NaN = no data (only ever from the preload).
+- ``variance``: the map's own uncertainty of each cell, m². Initialised to ``prior_sigma_m²`` (NaN where
+  the preload has no data). The default ``prior_sigma_m = 2 m`` is the post-to-post (relative) error of
+  a DTED Level 2 map, not its absolute LE90 accuracy (18 m, i.e. σ ≈ 11 m): the absolute error is a
+  long-wavelength bias shared by neighbouring posts and by the aircraft's navigation solution, and what a
+  per-cell change test must tolerate is the local error.
+- ``update_count``: number of scans that wrote the cell.
+- ``last_update_scan``: id of the last scan that wrote the cell, -1 if never.
+
+Rule ``replace`` (paper §2.1.3): a point qualifies when ``|z - z_cell| > tau_alt`` and
+``γ_max > tau_gamma`` (strict); of the qualifying points of one scan in one cell, the one with the
+highest γ_max wins (ties: the first in input order) and its z replaces the cell. A no-data cell counts
+as infinitely different. Only the map as it was before the scan is compared against.
+
+Rule ``fuse`` (ours). A point with ``γ_max > tau_gamma`` is a measurement of the cell with variance
+``σ_v² / γ_max`` (low confidence inflates it), i.e. weight ``w = γ_max / σ_v²``. Each cell keeps a *base*
+(the preload, or the value it was last reset to) with variance ``v_b``, and the information-form sum of
+the radar evidence since then (``W = Σ w``, ``S = Σ w z``), giving the radar estimate ``m = S / W`` with
+variance ``1 / W``. After adding a scan's points:
+
+- change test: ``|m - base| > change_k * sqrt(v_b + 1 / W)`` (or the base is no data), on at least
+  ``min_reset_points`` points of evidence, means the terrain CHANGED: the cell is reset to the radar,
+  ``z = m``, ``variance = 1 / W``, and that becomes the new base (evidence cleared), so the stale
+  preload no longer pulls the estimate back;
+- a change detected on fewer points is held: the cell is not written this scan and the evidence keeps
+  accumulating, so a single outlier with a high γ cannot move the cell by tens of metres;
+- otherwise it AGREES: the cell is the Kalman (inverse-variance) fusion of base and evidence,
+  ``z = (base / v_b + S) / (1 / v_b + W)``, ``variance = 1 / (1 / v_b + W)``.
+
+Why it works: accumulating the evidence over scans shrinks ``1 / W``, so a real change of a few metres is
+detected after enough points instead of being averaged away, and once detected it is replaced, not
+blended. An unchanged cell only moves by the Kalman gain ``W / (1 / v_b + W)`` towards an unbiased
+radar mean, so it ends no worse than the preload when the prior variance is honest; single noisy points
+(σ_v up to 17 m) cannot flip it as they do under ``replace``.
+
+The map never receives NaN or inf: non-finite or out-of-grid inputs are dropped before any write.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_mapping.domain.errors import TerrainMappingError
+
+__all__ = ["MapInputError", "MapUpdates", "ElevationMap"]
+
+logger = logging.getLogger(__name__)
+
+
+class MapInputError(TerrainMappingError, ValueError):
+    """Arrays given to a map update do not match in length, or the preload is not a 2-D grid."""
+
+
+@dataclass(frozen=True, eq=False)
+class MapUpdates:
+    """The cells one scan wrote.
+
+    Attributes
+    ----------
+    rows, cols : ndarray, shape (M,), int64
+        Cell indices (row 0 = north), each cell at most once, sorted by (row, col).
+    old, new : ndarray, shape (M,), float32
+        Elevation before and after, metres MSL (``old`` is NaN for a cell that had no data).
+    gamma : ndarray, shape (M,), float32
+        The γ_max that justified each update (NaN for the baselines, which have none).
+    """
+
+    rows: NDArray[np.int64]
+    cols: NDArray[np.int64]
+    old: NDArray[np.float32]
+    new: NDArray[np.float32]
+    gamma: NDArray[np.float32]
+
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
+
+    @classmethod
+    def empty(cls) -> MapUpdates:
+        """No updates."""
+        i = np.empty(0, dtype=np.int64)
+        f = np.empty(0, dtype=np.float32)
+        return cls(rows=i, cols=i.copy(), old=f, new=f.copy(), gamma=f.copy())
+
+
+def _group_first(lin: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Indices of the first element of each run in a sorted array."""
+    if lin.size == 0:
+        return np.empty(0, dtype=np.int64)
+    return np.flatnonzero(np.r_[True, lin[1:] != lin[:-1]])
+
+
+class ElevationMap:
+    """A post grid of heights with the layers and update rules described in the module docstring.
+
+    Parameters
+    ----------
+    elevation : array_like, shape (rows, cols)
+        The preloaded map, metres MSL; NaN = no data.
+    prior_sigma_m : float
+        1-σ error of the preloaded heights, metres (initialises ``variance``).
+    """
+
+    def __init__(self, elevation: NDArray[np.floating], *, prior_sigma_m: float = 2.0) -> None:
+        elev = np.array(elevation, dtype=np.float32)
+        if elev.ndim != 2 or elev.size == 0:
+            raise MapInputError(f"the preloaded elevation must be a non-empty 2-D grid; got {elev.shape}")
+        if not prior_sigma_m > 0.0 or not np.isfinite(prior_sigma_m):
+            raise MapInputError(f"prior_sigma_m = {prior_sigma_m!r} must be a positive number of metres")
+        elev[~np.isfinite(elev)] = np.nan  # inf in a preload is no data too
+        self.elevation = elev
+        self.variance = np.where(np.isfinite(elev), np.float32(prior_sigma_m**2), np.float32(np.nan)
+                                 ).astype(np.float32)
+        self.update_count = np.zeros(elev.shape, dtype=np.float32)
+        self.last_update_scan = np.full(elev.shape, -1.0, dtype=np.float32)
+        self._base: NDArray[np.float32] | None = None
+        self._base_var: NDArray[np.float32] = np.empty(0, dtype=np.float32)
+        self._acc_w: NDArray[np.float64] = np.empty(0)
+        self._acc_wz: NDArray[np.float64] = np.empty(0)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols)."""
+        rows, cols = self.elevation.shape
+        return int(rows), int(cols)
+
+    def layers(self) -> dict[str, NDArray[np.float32]]:
+        """The four layers by name (views, not copies)."""
+        return {"elevation": self.elevation, "variance": self.variance, "update_count": self.update_count,
+                "last_update_scan": self.last_update_scan}
+
+    # ------------------------------------------------------------------------------------------------
+    def _clean(self, rows: object, cols: object, values: tuple[object, ...]
+               ) -> tuple[NDArray[np.int64], list[NDArray[np.float64]]]:
+        """Linear cell indices and float64 values of the inputs that are finite and on the grid."""
+        r = np.asarray(rows, dtype=np.int64).ravel()
+        c = np.asarray(cols, dtype=np.int64).ravel()
+        vals = [np.asarray(v, dtype=np.float64).ravel() for v in values]
+        n = r.shape[0]
+        if c.shape[0] != n or any(v.shape[0] != n for v in vals):
+            raise MapInputError(f"rows, cols and values must have one entry per point; got lengths "
+                                f"{[n, c.shape[0], *[v.shape[0] for v in vals]]}")
+        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+        for v in vals:
+            ok &= np.isfinite(v)
+        dropped = n - int(ok.sum())
+        if dropped:
+            logger.debug("dropped %d of %d update input(s): non-finite or outside the grid", dropped, n)
+        lin = r[ok] * self.shape[1] + c[ok]
+        return lin, [v[ok] for v in vals]
+
+    def _write(self, scan_id: int, lin: NDArray[np.int64], *, new: NDArray[np.float64],
+               gamma: NDArray[np.float64]) -> MapUpdates:
+        flat = self.elevation.reshape(-1)
+        old = flat[lin].copy()
+        new32 = new.astype(np.float32)
+        flat[lin] = new32
+        self.update_count.reshape(-1)[lin] += 1.0
+        self.last_update_scan.reshape(-1)[lin] = np.float32(scan_id)
+        rows, cols = np.divmod(lin, self.shape[1])
+        return MapUpdates(rows=rows.astype(np.int64), cols=cols.astype(np.int64), old=old, new=new32,
+                          gamma=gamma.astype(np.float32))
+
+    # ------------------------------------------------------------------------------------------------
+    def apply_replace(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
+                      tau_alt: float = 3.0, tau_gamma: float = 0.8) -> MapUpdates:
+        """The paper's rule on the points of one scan.
+
+        Parameters
+        ----------
+        scan_id : int
+            Id written into ``last_update_scan``.
+        rows, cols : array_like, shape (N,)
+            Cell of each point.
+        z : array_like, shape (N,)
+            Radar altitude of each point, metres MSL.
+        gamma : array_like, shape (N,)
+            γ_max of each point.
+        tau_alt, tau_gamma : float
+            Strict thresholds on ``|z - z_cell|`` (m) and on γ_max.
+        """
+        lin, (zz, gg) = self._clean(rows, cols, (z, gamma))
+        cell = self.elevation.reshape(-1)[lin].astype(np.float64)
+        diff = np.where(np.isnan(cell), np.inf, np.abs(zz - cell))
+        q = (diff > tau_alt) & (gg > tau_gamma)
+        lin, zz, gg = lin[q], zz[q], gg[q]
+        idx = np.arange(lin.shape[0])
+        order = np.lexsort((idx, -gg, lin))  # by cell, then highest γ, then input order
+        first = order[_group_first(lin[order])]
+        return self._write(scan_id, lin[first], new=zz[first], gamma=gg[first])
+
+    def apply_cell_values(self, scan_id: int, *, rows: object, cols: object, values: object,
+                          tau_alt: float = 3.0) -> MapUpdates:
+        """Write one value per cell where it differs from the cell by more than ``tau_alt`` (baselines).
+
+        ``rows, cols`` must name each cell at most once; the records' γ is NaN (baselines have none).
+        """
+        lin, (vv,) = self._clean(rows, cols, (values,))
+        if np.unique(lin).shape[0] != lin.shape[0]:
+            raise MapInputError("apply_cell_values needs each cell at most once; aggregate per cell first")
+        cell = self.elevation.reshape(-1)[lin].astype(np.float64)
+        diff = np.where(np.isnan(cell), np.inf, np.abs(vv - cell))
+        q = diff > tau_alt
+        order = np.argsort(lin[q], kind="stable")
+        return self._write(scan_id, lin[q][order], new=vv[q][order], gamma=np.full(order.shape[0], np.nan))
+
+    def apply_fuse(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
+                   sigma_v: object, tau_gamma: float = 0.8, change_k: float = 3.0,
+                   min_reset_points: int = 1) -> MapUpdates:
+        """Our rule: change test against the cell's variance, then reset or Kalman fusion.
+
+        Parameters
+        ----------
+        scan_id : int
+            Id written into ``last_update_scan``.
+        rows, cols, z, gamma : array_like, shape (N,)
+            As :meth:`apply_replace`.
+        sigma_v : array_like, shape (N,)
+            1-σ vertical error of each point, metres (> 0).
+        tau_gamma : float
+            Points need γ_max above this (strict) to count as evidence.
+        change_k : float
+            Multiplier of the change test's standard deviation.
+        min_reset_points : int
+            Points of evidence (accumulated since the last reset) a cell needs before the change test
+            may reset it: with 2, one outlier with a high γ cannot move a cell by tens of metres.
+        """
+        lin, (zz, gg, sv) = self._clean(rows, cols, (z, gamma, sigma_v))
+        q = (gg > tau_gamma) & (sv > 0.0)
+        lin, zz, gg, sv = lin[q], zz[q], gg[q], sv[q]
+        if lin.size == 0:
+            return MapUpdates.empty()
+        if self._base is None:  # the fuse state is only allocated when the rule is used
+            self._base = self.elevation.reshape(-1).copy()
+            self._base_var = self.variance.reshape(-1).copy()
+            self._acc_w = np.zeros(self.elevation.size)
+            self._acc_wz = np.zeros(self.elevation.size)
+            self._acc_n = np.zeros(self.elevation.size, dtype=np.int32)
+        base, base_var = self._base, self._base_var
+        acc_w, acc_wz = self._acc_w, self._acc_wz
+        w = gg / (sv * sv)
+        cells, inv = np.unique(lin, return_inverse=True)
+        acc_w[cells] += np.bincount(inv, weights=w)
+        acc_wz[cells] += np.bincount(inv, weights=w * zz)
+        self._acc_n[cells] += np.bincount(inv).astype(np.int32)
+        gmax = np.zeros(cells.shape[0])
+        np.maximum.at(gmax, inv, gg)
+        W, S = acc_w[cells], acc_wz[cells]
+        m, var_r = S / W, 1.0 / W
+        b = base[cells].astype(np.float64)
+        vb = base_var[cells].astype(np.float64)
+        detected = np.isnan(b) | (np.abs(m - b) > change_k * np.sqrt(np.where(np.isnan(vb), 0.0, vb) + var_r))
+        # A detected change on too few points is held, not written: its evidence keeps accumulating
+        # and the next points either confirm it (reset) or dilute it back into agreement.
+        changed = detected & (self._acc_n[cells] >= min_reset_points)
+        keep = changed | ~detected
+        cells, changed = cells[keep], changed[keep]
+        m, var_r, b, vb, S, W, gmax = (a[keep] for a in (m, var_r, b, vb, S, W, gmax))
+        info_b = np.where(changed, 0.0, 1.0 / np.where(changed, 1.0, vb))
+        new = np.where(changed, m, (np.where(changed, 0.0, b) * info_b + S) / (info_b + W))
+        new_var = np.where(changed, var_r, 1.0 / (info_b + W))
+        # A reset makes the radar estimate the new base and clears the evidence it came from.
+        rc = cells[changed]
+        base[rc] = m[changed].astype(np.float32)
+        base_var[rc] = var_r[changed].astype(np.float32)
+        acc_w[rc] = 0.0
+        acc_wz[rc] = 0.0
+        self._acc_n[rc] = 0
+        self.variance.reshape(-1)[cells] = new_var.astype(np.float32)
+        return self._write(scan_id, cells, new=new, gamma=gmax)

@@ -1,0 +1,442 @@
+"""Full-covariance 3-D Gaussian mixtures fitted by EM, with K chosen by BIC (the paper's §2.1.1).
+
+The semantics are scikit-learn's ``GaussianMixture(covariance_type='full')`` so results are comparable:
+
+- initialisation ``kmeans``: greedy k-means++ seeding (``2 + int(log K)`` candidates per centre, the
+  candidate that lowers the k-means potential most wins), then Lloyd iterations until the centres move
+  less than scikit-learn's KMeans tolerance (at most ``kmeans_max_iter``); the hard labels give the
+  first M-step. By default each K also gets a second start from the split K - 1 model and the better
+  BIC is kept (see :func:`fit_gmm_sweep`). Random numbers come from
+  ``numpy.random.default_rng([seed, K])``, so a fit is deterministic by seed.
+- ``reg_covar`` (1e-6, in squared input units) is added to every covariance diagonal in each M-step.
+- iteration = E-step (log-sum-exp) then M-step; converged when the change of the mean log-likelihood per
+  point between iterations is below ``tol``; at most ``max_iter`` iterations.
+- ``bic = -2 * N * mean_loglik + p * log(N)`` with ``p = 3K (means) + 6K (covariances) + K - 1``.
+
+Points in the map frame carry large offsets (x, y up to ±30 km, z 300–1500 m), so the fit runs on points
+centred on their mean; means, covariances and BIC are reported in the input units. The log-density is
+invariant to that translation, so the BIC equals the BIC on the original points.
+
+Speed: one EM iteration is a single fused pass over the points (E-step and the sufficient statistics of
+the M-step together, hand-written 3x3 Cholesky), compiled with numba in :mod:`.gmm_kernels`. The
+statistics are accumulated around each component's previous mean, which keeps the one-pass covariance
+free of cancellation.
+
+Degenerate input: a K with fewer points than components is skipped by the sweep; if no K of the range is
+possible :class:`InsufficientPointsError` is raised. Duplicate and collinear points are fine
+(``reg_covar`` keeps every covariance positive definite); a K whose covariance still fails the Cholesky
+factorisation is skipped with a log message.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_mapping.core import gmm_kernels
+from terrain_mapping.domain.errors import TerrainMappingError
+
+__all__ = [
+    "GmmError",
+    "InsufficientPointsError",
+    "GaussianMixtureModel",
+    "GmmSweep",
+    "fit_gmm",
+    "fit_gmm_sweep",
+    "fit_gmm_bic",
+    "kmeans",
+    "n_parameters",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+class GmmError(TerrainMappingError, ValueError):
+    """The points given to a GMM fit are not a finite ``(N, 3)`` array, or the fit failed numerically."""
+
+
+class InsufficientPointsError(GmmError):
+    """Too few points for any number of components of the requested range."""
+
+
+def n_parameters(n_components: int) -> int:
+    """Free parameters of a full-covariance 3-D mixture: 3K means + 6K covariances + K - 1 weights."""
+    return 10 * n_components - 1
+
+
+def _as_points(points: object, name: str = "points") -> FloatArray:
+    arr = np.ascontiguousarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise GmmError(f"{name} must have shape (N, 3) (x, y, z metres); got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        bad = int((~np.isfinite(arr)).any(axis=1).sum())
+        raise GmmError(f"{name} holds {bad} non-finite row(s); drop NaN/inf points before fitting")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class GaussianMixtureModel:
+    """A fitted full-covariance Gaussian mixture in 3-D.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (K,)
+        Mixing weights, summing to 1.
+    means : ndarray, shape (K, 3)
+        Component means, input units (map frame ENU metres for the mapper).
+    covariances : ndarray, shape (K, 3, 3)
+        Component covariances, squared input units, ``reg_covar`` included.
+    bic : float
+        BIC on the points the model was fitted on (NaN for a model built by hand, e.g. spliced).
+    converged : bool
+        Whether EM met ``tol`` within ``max_iter`` iterations.
+    n_iter : int
+        EM iterations run.
+    loglik_trace : ndarray, shape (n_iter,)
+        Mean log-likelihood per point at the E-step of each iteration (non-decreasing up to rounding).
+    n_points : int
+        Number of points the model was fitted on.
+    """
+
+    weights: FloatArray
+    means: FloatArray
+    covariances: FloatArray
+    bic: float = math.nan
+    converged: bool = True
+    n_iter: int = 0
+    loglik_trace: FloatArray = field(default_factory=lambda: np.empty(0))
+    n_points: int = 0
+
+    def __post_init__(self) -> None:
+        w = np.ascontiguousarray(self.weights, dtype=np.float64)
+        mu = np.ascontiguousarray(self.means, dtype=np.float64)
+        cov = np.ascontiguousarray(self.covariances, dtype=np.float64)
+        k = w.shape[0]
+        if w.ndim != 1 or mu.shape != (k, 3) or cov.shape != (k, 3, 3) or k < 1:
+            raise GmmError(
+                f"a mixture needs weights (K,), means (K, 3), covariances (K, 3, 3); got {w.shape}, "
+                f"{mu.shape}, {cov.shape}"
+            )
+        # The inverse Cholesky factors every scoring kernel needs, computed once per model (layout in
+        # gmm_kernels' docstring).
+        pc = np.empty((k, 6))
+        logdet = np.empty(k)
+        if not gmm_kernels.chol_factors(cov, pc, logdet):
+            raise GmmError("a component covariance is not positive definite; increase reg_covar")
+        for name, value in (("weights", w), ("means", mu), ("covariances", cov), ("_pc", pc),
+                            ("_logdet", logdet)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def n_components(self) -> int:
+        """Number of components K."""
+        return int(self.weights.shape[0])
+
+    @property
+    def precisions_cholesky(self) -> FloatArray:
+        """Upper-triangular ``U`` with ``precision = U @ U.T``, shape (K, 3, 3) (scikit-learn's layout)."""
+        pc = self._pc  # type: ignore[attr-defined]
+        u = np.zeros((self.n_components, 3, 3))
+        # pc holds the inverse Cholesky factor M = L^-1 (lower, row-major); U = M^T.
+        u[:, 0, 0], u[:, 0, 1], u[:, 1, 1] = pc[:, 0], pc[:, 1], pc[:, 2]
+        u[:, 0, 2], u[:, 1, 2], u[:, 2, 2] = pc[:, 3], pc[:, 4], pc[:, 5]
+        return u
+
+    def _score(self, points: object) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+        x = _as_points(points)
+        n = x.shape[0]
+        mx, ssum, labels = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
+        gmm_kernels.score(np.ascontiguousarray(x.T), self.weights, self.means,
+                          self._pc, self._logdet, mx, ssum, labels)  # type: ignore[attr-defined]
+        return mx + np.log(ssum), 1.0 / ssum, labels
+
+    def score_samples(self, points: object) -> FloatArray:
+        """Log-density ``log p(x)`` of each point, shape (N,), natural log, per cubic input unit."""
+        return self._score(points)[0]
+
+    def log_likelihood(self, points: object) -> float:
+        """Total log-likelihood of ``points`` (N, 3) under the model."""
+        return float(self._score(points)[0].sum())
+
+    def mean_log_likelihood(self, points: object) -> float:
+        """Mean log-likelihood per point (scikit-learn's ``score``); NaN for no points."""
+        ll = self._score(points)[0]
+        return float(ll.mean()) if ll.size else math.nan
+
+    def bic_on(self, points: object) -> float:
+        """BIC of the model on ``points`` (N, 3): ``-2 * log L + p * log(N)``."""
+        ll = self._score(points)[0]
+        if ll.size == 0:
+            raise InsufficientPointsError("BIC needs at least one point; got none")
+        return float(-2.0 * ll.sum() + n_parameters(self.n_components) * math.log(ll.size))
+
+    def responsibilities(self, points: object) -> FloatArray:
+        """Posterior responsibilities ``γ_k(x_i)``, shape (N, K); each row sums to 1."""
+        x = _as_points(points)
+        logp = np.empty((x.shape[0], self.n_components))
+        gmm_kernels.log_prob(np.ascontiguousarray(x.T), self.weights, self.means,
+                             self._pc, self._logdet, logp)  # type: ignore[attr-defined]
+        logp -= logp.max(axis=1, keepdims=True)
+        np.exp(logp, out=logp)
+        logp /= logp.sum(axis=1, keepdims=True)
+        return logp
+
+    def gamma_max(self, points: object) -> FloatArray:
+        """Maximum posterior responsibility ``max_k γ_k(x_i)`` per point, shape (N,), in [1/K, 1]."""
+        return self._score(points)[1]
+
+    def predict(self, points: object) -> NDArray[np.int64]:
+        """Hard assignment (argmax responsibility, lowest index on ties), shape (N,)."""
+        return self._score(points)[2]
+
+
+@dataclass(frozen=True, eq=False)
+class GmmSweep:
+    """The models of a K sweep and the BIC-best one.
+
+    Attributes
+    ----------
+    models : dict of int to GaussianMixtureModel
+        Fitted model per K (skipped K absent).
+    best : GaussianMixtureModel
+        The model of minimum BIC (the smaller K on ties).
+    skipped : tuple of int
+        K values that could not be fitted (too few points or a failed factorisation).
+    """
+
+    models: dict[int, GaussianMixtureModel]
+    best: GaussianMixtureModel
+    skipped: tuple[int, ...] = ()
+
+
+def kmeans(points: object, n_clusters: int, *, seed: int = 0, max_iter: int = 100
+           ) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Greedy k-means++ seeding then Lloyd iterations; deterministic by seed.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points, any units (map frame metres for the mapper).
+    n_clusters : int
+        Number of clusters, 1 <= n_clusters <= N.
+    seed : int
+        Seed of ``numpy.random.default_rng([seed, n_clusters])``.
+    max_iter : int
+        Maximum Lloyd iterations (stops earlier when no label changes).
+
+    Returns
+    -------
+    centers : ndarray, shape (n_clusters, 3)
+    labels : ndarray, shape (N,), int64
+    """
+    x = _as_points(points)
+    n = x.shape[0]
+    if not 1 <= n_clusters <= n:
+        raise InsufficientPointsError(f"k-means with {n_clusters} clusters needs at least that many points; "
+                                      f"got {n}")
+    origin = x.mean(axis=0)
+    xc = np.ascontiguousarray(x - origin)
+    centers, labels = _kmeans_centred(xc, n_clusters, seed=seed, max_iter=max_iter)
+    return centers + origin, labels
+
+
+def _kmeans_centred(xc: FloatArray, k: int, *, seed: int, max_iter: int
+                    ) -> tuple[FloatArray, NDArray[np.int64]]:
+    rng = np.random.default_rng([seed, k])
+    u = rng.random(1 + (k - 1) * (2 + int(math.log(k))))
+    centers = gmm_kernels.kmeanspp(xc, k, u)
+    labels = np.full(xc.shape[0], -1, dtype=np.int64)
+    gmm_kernels.lloyd(xc, np.ascontiguousarray(xc.T), centers, max_iter, labels)
+    return centers, labels
+
+
+def fit_gmm(
+    points: object,
+    n_components: int,
+    *,
+    tol: float = 1e-4,
+    max_iter: int = 100,
+    reg_covar: float = 1e-6,
+    seed: int = 0,
+    init: GaussianMixtureModel | None = None,
+    kmeans_max_iter: int = 100,
+) -> GaussianMixtureModel:
+    """Fit one full-covariance GMM by EM.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Finite points, map frame ENU metres (any units work).
+    n_components : int
+        K, at most N.
+    tol, max_iter, reg_covar : float, int, float
+        scikit-learn's meanings (see the module docstring).
+    seed : int
+        Seed of the k-means++ initialisation.
+    init : GaussianMixtureModel, optional
+        Warm start: start EM from this model's parameters (same K) instead of k-means.
+    kmeans_max_iter : int
+        Lloyd iterations of the initialisation at most.
+
+    Raises
+    ------
+    InsufficientPointsError
+        If N < K.
+    GmmError
+        If a covariance fails the Cholesky factorisation (raise ``reg_covar``).
+    """
+    x = _as_points(points)
+    n, k = x.shape[0], int(n_components)
+    if k < 1 or n < k:
+        raise InsufficientPointsError(f"a {k}-component GMM needs at least {max(k, 1)} points; got {n}")
+    origin = x.mean(axis=0)
+    xc = np.ascontiguousarray(x - origin)
+    weights, means, covs = np.empty(k), np.empty((k, 3)), np.empty((k, 3, 3))
+    if init is not None:
+        if init.n_components != k:
+            raise GmmError(f"warm start model has K={init.n_components}, expected {k}")
+        weights[:] = init.weights
+        means[:] = init.means - origin
+        covs[:] = init.covariances
+    else:
+        _, labels = _kmeans_centred(xc, k, seed=seed, max_iter=kmeans_max_iter)
+        gmm_kernels.params_from_labels(xc, labels, reg_covar, weights, means, covs)
+    trace = np.empty(max_iter)
+    xs = np.ascontiguousarray(xc.T)  # (3, N): the EM kernel runs unit-stride loops per coordinate
+    n_iter, converged, ok = gmm_kernels.em(xs, weights, means, covs, tol, max_iter, reg_covar, trace)
+    if not ok:
+        raise GmmError(f"EM for K={k} met a covariance that is not positive definite; increase reg_covar "
+                       f"(now {reg_covar:g}) or use fewer components")
+    if not converged:
+        logger.debug("EM for K=%d did not converge in %d iterations (tol %g)", k, max_iter, tol)
+    mx, ssum, labels_out = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
+    pc, logdet = np.empty((k, 6)), np.empty(k)
+    if not gmm_kernels.chol_factors(covs, pc, logdet):
+        raise GmmError(f"EM for K={k} ended on a covariance that is not positive definite; "
+                       "increase reg_covar")
+    gmm_kernels.score(xs, weights, means, pc, logdet, mx, ssum, labels_out)
+    bic = -2.0 * float(mx.sum() + np.log(ssum).sum()) + n_parameters(k) * math.log(n)
+    return GaussianMixtureModel(weights, means + origin, covs, bic=bic, converged=bool(converged),
+                                n_iter=int(n_iter), loglik_trace=trace[:n_iter].copy(), n_points=n)
+
+
+def fit_gmm_sweep(
+    points: object,
+    k_min: int = 2,
+    k_max: int = 5,
+    *,
+    tol: float = 1e-4,
+    max_iter: int = 100,
+    seed: int = 0,
+    reg_covar: float = 1e-6,
+    warm: Mapping[int, GaussianMixtureModel] | None = None,
+    split_init: bool = True,
+) -> GmmSweep:
+    """Fit K = k_min..k_max and keep every model; ``best`` is the minimum BIC.
+
+    ``warm`` maps K to a model to start EM from (e.g. the previous scan's sweep); K values without a
+    warm model start cold from k-means. With ``split_init`` a cold K also runs EM from the fitted K - 1
+    model with one component split in two (:func:`_split_component`) and keeps the better BIC: EM only
+    finds a local optimum, and this second, cheap start (it begins near convergence) removes most of
+    the bad optima a single k-means start falls into. ``split_init=False`` is scikit-learn's single
+    start (``n_init=1``). Raises :class:`InsufficientPointsError` if no K is possible.
+    """
+    if not 1 <= k_min <= k_max:
+        raise GmmError(f"need 1 <= k_min <= k_max; got k_min={k_min}, k_max={k_max}")
+    x = _as_points(points)
+    models: dict[int, GaussianMixtureModel] = {}
+    skipped: list[int] = []
+    for k in range(k_min, k_max + 1):
+        if x.shape[0] < k:
+            skipped.append(k)
+            continue
+        init = None if warm is None else warm.get(k)
+        try:
+            model = fit_gmm(x, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar, seed=seed, init=init)
+        except GmmError as exc:
+            logger.info("skipping K=%d: %s", k, exc)
+            skipped.append(k)
+            continue
+        if split_init and init is None and (k - 1) in models:
+            try:
+                alt = fit_gmm(x, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar,
+                              init=_split_component(models[k - 1]))
+            except GmmError as exc:
+                logger.debug("split start for K=%d failed: %s", k, exc)
+            else:
+                model = alt if alt.bic < model.bic else model
+        models[k] = model
+    if not models:
+        raise InsufficientPointsError(
+            f"no GMM with K in [{k_min}, {k_max}] could be fitted on {x.shape[0]} point(s); "
+            f"at least {k_min} distinct points are needed"
+        )
+    best = min(models.values(), key=lambda m: (m.bic, m.n_components))
+    return GmmSweep(models=models, best=best, skipped=tuple(skipped))
+
+
+def _split_component(model: GaussianMixtureModel, j: int | None = None) -> GaussianMixtureModel:
+    """A K+1 start: component ``j`` (default: the one of largest ``weight * principal variance``) split
+    along its main axis.
+
+    The two halves sit at ``mean ± 0.6 sqrt(λ) v`` (λ, v the principal eigenpair), each with half the
+    weight and the covariance shrunk by ``0.6 λ`` along ``v`` (stays positive definite).
+    """
+    lam, vec = np.linalg.eigh(model.covariances)
+    if j is None:
+        j = int(np.argmax(model.weights * lam[:, -1]))
+    v, big = vec[j][:, -1], float(lam[j, -1])
+    offset = 0.6 * math.sqrt(big) * v
+    cov = model.covariances[j] - 0.6 * big * np.outer(v, v)
+    keep = np.arange(model.n_components) != j
+    return GaussianMixtureModel(
+        np.r_[model.weights[keep], [model.weights[j] / 2.0] * 2],
+        np.r_[model.means[keep], [model.means[j] + offset, model.means[j] - offset]],
+        np.r_[model.covariances[keep], [cov, cov]],
+    )
+
+
+def fit_gmm_bic(
+    points: object,
+    k_min: int = 2,
+    k_max: int = 5,
+    tol: float = 1e-4,
+    max_iter: int = 100,
+    seed: int = 0,
+    *,
+    split_init: bool = True,
+) -> GaussianMixtureModel:
+    """The minimum-BIC full-covariance GMM over K = k_min..k_max (cold start, deterministic by seed).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Finite points, map frame ENU metres.
+    k_min, k_max : int
+        Range of K, inclusive.
+    tol, max_iter : float, int
+        EM convergence on the mean log-likelihood per point, and the iteration cap.
+    seed : int
+        Initialisation seed.
+    split_init : bool
+        Also start each K from the split K - 1 model and keep the better (see :func:`fit_gmm_sweep`).
+
+    Returns
+    -------
+    GaussianMixtureModel
+        ``bic`` is on ``points``; ``responsibilities(points)`` gives (N, K).
+
+    Raises
+    ------
+    InsufficientPointsError
+        If fewer than ``k_min`` points are given.
+    """
+    sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init)
+    return sweep.best

@@ -1,0 +1,306 @@
+"""The per-scan mapper pipeline (ROS-free): filter, window, GMM + nested refinement, cell updates.
+
+Per scan (paper §2.1, DESIGN §7):
+
+1. Pre-processing: drop points with any non-finite field, keep ``0 <= σ_v < sigma_v_max`` (17 m), drop
+   points outside the map (``cell_lookup``'s ``inside`` False).
+2. Window: the filtered (x, y, z) of the last ``window_scans`` scans (12 = 3 s), the current one included.
+   Memory is bounded: a scan contributes at most ``max_window_points // window_scans`` points to the
+   window, a uniform subsample without replacement drawn with ``default_rng([seed, scan_id])`` (input
+   order kept); the current scan's points themselves are all used for γ_max and the updates.
+3. Method ``gmm``: GMMs for K = k_min..k_max on the window by EM, minimum BIC; nested refinement
+   (:mod:`terrain_mapping.core.nested`) if enabled; γ_max of the CURRENT scan's points under the final model;
+   update rule ``replace`` (paper) or ``fuse`` (ours) with only the current scan's points.
+   With ``warm_start``, each K starts EM from the previous scan's model of that K (the window changes by
+   one scan in twelve, so EM needs few iterations); every ``cold_start_every`` scans (and whenever no
+   previous model exists) the sweep starts cold from k-means, so a poor optimum cannot persist.
+   Methods ``averaging`` and ``kmeans`` are the Table 9 baselines (:mod:`terrain_mapping.core.baselines`).
+
+A scan without enough window points for a model (fewer than ``max(min_fit_points, k_min)``), an empty
+scan, or a baseline method is a valid scan; its statistics use the sentinels of
+:mod:`terrain_mapping.core.scan_stats`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from terrain_mapping.core.baselines import averaging_update, kmeans_update
+from terrain_mapping.core.elevation_map import ElevationMap, MapUpdates
+from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
+from terrain_mapping.core.modes import METHODS, UPDATE_RULES, Method, UpdateRule
+from terrain_mapping.core.nested import NestedConfig, NestedResult, refine_nested
+from terrain_mapping.core.point_filter import CellLookup, FilteredScan, FractionalLookup, PointFilter
+from terrain_mapping.core.scan_stats import ScanStats
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ConfigError
+
+__all__ = ["MapperConfig", "ScanResult", "TerrainMapper"]
+
+logger = logging.getLogger(__name__)
+
+_N = NestedConfig()
+
+
+@dataclass(frozen=True)
+class MapperConfig:
+    """Every parameter of the mapper core (defaults: the paper's Tables 3–4 and DESIGN §7)."""
+
+    method: Method = param("gmm", "mapping method", choices=METHODS)
+    update_rule: UpdateRule = param("replace", "cell update rule of the gmm method", choices=UPDATE_RULES)
+    sigma_v_max: float = param(17.0, "keep points with sigma_v below this, metres", low=0.0,
+                               low_exclusive=True)
+    window_scans: int = param(12, "scans accumulated in the GMM window", low=1, high=1000)
+    k_min: int = param(2, "fewest GMM components", low=1, high=20)
+    k_max: int = param(5, "most GMM components", low=1, high=20)
+    tol: float = param(1e-4, "EM convergence: change of mean log-likelihood per point", low=0.0,
+                       low_exclusive=True)
+    max_iter: int = param(100, "EM iterations at most", low=1, high=10000)
+    reg_covar: float = param(1e-6, "added to covariance diagonals, m^2", low=0.0, low_exclusive=True)
+    tau_alt: float = param(3.0, "replace: |z - z_cell| must exceed this, metres", low=0.0)
+    tau_gamma: float = param(0.8, "gamma_max must exceed this to update a cell", low=0.0, high=1.0)
+    nested: bool = param(True, "try the nested GMM refinement")
+    nested_sigma_z_min: float = param(_N.sigma_z_min, "nested: component z std above this, metres", low=0.0)
+    nested_rho_min: float = param(_N.rho_min, "nested: z std / z range above this", low=0.0, high=1.0)
+    nested_n_min: int = param(_N.n_min, "nested: more hard-assigned points than this", low=1)
+    nested_sub_min_points: int = param(_N.sub_min_points, "nested: fewest points of a sub-GMM", low=2)
+    nested_bic_improvement: float = param(_N.bic_improvement, "nested: BIC must fall by more than this",
+                                          low=0.0)
+    min_fit_points: int = param(20, "fewest window points a GMM is fitted on", low=1)
+    max_window_points: int = param(20000, "window size bound, points (per scan: this / window_scans)",
+                                   low=1, high=10_000_000)
+    warm_start: bool = param(True, "start EM from the previous scan's models")
+    cold_start_every: int = param(12, "with warm_start, a cold sweep every this many scans (0 = never)",
+                                  low=0)
+    kmeans_k: int = param(3, "k of the K-means baseline", low=1, high=50)
+    prior_sigma_m: float = param(2.0, "fuse: 1-sigma error of the preloaded heights, metres", low=0.0,
+                                 low_exclusive=True)
+    fuse_change_k: float = param(3.0, "fuse: change test threshold in standard deviations", low=0.0,
+                                 low_exclusive=True)
+    fuse_min_reset_points: int = param(2, "fuse: points of evidence a cell needs before a change resets it",
+                                       low=1, high=1000)
+    fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
+                                        "preloaded map's local slope (needs a fractional cell lookup)")
+    z_min_m: float = param(-500.0, "lowest plausible point height, metres MSL (Dead Sea -430 m)",
+                           low=-12000.0, high=10000.0)
+    z_max_m: float = param(9000.0, "highest plausible point height, metres MSL (Everest 8849 m)",
+                           low=-12000.0, high=100000.0)
+    seed: int = param(0, "seed of the initialisation and of the window subsample", low=0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.k_min > self.k_max:
+            raise ConfigError(f"MapperConfig.k_min = {self.k_min} exceeds k_max = {self.k_max}; "
+                              "use k_min <= k_max")
+
+    def nested_config(self) -> NestedConfig:
+        """The :class:`NestedConfig` these fields describe (sub-GMM K range = the global one)."""
+        return NestedConfig(sigma_z_min=self.nested_sigma_z_min, rho_min=self.nested_rho_min,
+                            n_min=self.nested_n_min, sub_min_points=self.nested_sub_min_points,
+                            bic_improvement=self.nested_bic_improvement, k_min=self.k_min, k_max=self.k_max)
+
+
+@dataclass(frozen=True, eq=False)
+class ScanResult:
+    """Stats, cell updates and observed cells of one scan.
+
+    Attributes
+    ----------
+    stats : ScanStats
+    updates : MapUpdates
+        The cells the scan wrote.
+    observed : ndarray, shape (n, 2), int64
+        (row, col) of every point the filter kept (a cell may repeat): the cells the scan observed.
+    """
+
+    stats: ScanStats
+    updates: MapUpdates
+    observed: NDArray[np.int64]
+
+    @property
+    def footprint(self) -> tuple[int, int, int, int] | None:
+        """``(row_min, row_max, col_min, col_max)`` of the observed cells (None without any): the cells
+        this scan could change, e.g. for publishing a map region."""
+        if not self.observed.size:
+            return None
+        rows, cols = self.observed[:, 0], self.observed[:, 1]
+        return int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max())
+
+
+class TerrainMapper:
+    """Refines a preloaded elevation map scan by scan.
+
+    Parameters
+    ----------
+    elevation : ndarray, shape (rows, cols), float32
+        The preloaded map, metres MSL (row 0 = north); NaN = no data.
+    cell_lookup : callable
+        ``cell_lookup(x, y) -> (rows, cols, inside)`` for map frame metres (normally
+        ``PostGrid.cells_of_xy``); ``inside`` False marks points off the map.
+    config : MapperConfig, optional
+    fractional_lookup : callable, optional
+        ``fractional_lookup(x, y) -> (rf, cf)``: fractional row and column of map-frame points, post
+        ``(r, c)`` at exactly ``(r, c)`` (normally ``PostGrid.fractional_cells_of_xy``). When given it is
+        used instead of ``cell_lookup`` (nearest post = rounded position, one geodesy call per scan),
+        and the ``fuse`` rule can correct each point for where it fell within its cell.
+    """
+
+    def __init__(self, elevation: NDArray[np.floating], cell_lookup: CellLookup,
+                 config: MapperConfig | None = None, *,
+                 fractional_lookup: FractionalLookup | None = None) -> None:
+        self.config = config or MapperConfig()
+        self.map = ElevationMap(elevation, prior_sigma_m=self.config.prior_sigma_m)
+        self.point_filter = PointFilter(
+            self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
+            z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
+        )
+        # The slope correction uses the preloaded surface: static, so one noisy update cannot bend it.
+        self._preload = np.array(elevation, dtype=np.float32, copy=True) if fractional_lookup else None
+        self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
+        self._warm: dict[int, GaussianMixtureModel] | None = None
+        self._scans_since_cold = 0
+        self._nested_cfg = self.config.nested_config()
+        self._last_nested: NestedResult | None = None
+
+    @property
+    def last_nested(self) -> NestedResult | None:
+        """The nested refinement of the last processed scan: its global model, candidate and decision.
+
+        None when that scan fitted no GMM (too few window points, a failed fit, a baseline method) or
+        nesting is off. Read it between scans (e.g. an experiment's per-scan hook) to see what the mapper
+        decided on the window of :meth:`window_points` without fitting anything again.
+        """
+        return self._last_nested
+
+    def window_points(self) -> NDArray[np.float64]:
+        """The current window, shape (M, 3), map frame metres."""
+        if not self._window:
+            return np.empty((0, 3))
+        return np.concatenate(list(self._window))
+
+    def _post_heights(self, scan: FilteredScan) -> NDArray[np.float64]:
+        """Each point's height carried to its post along the preloaded map's local (bilinear) surface.
+
+        A point ~15 m from its post on a 30 % slope sits ~5 m above or below the post's height although
+        nothing changed; comparing it with the post is what makes ``replace`` flag unchanged slopes. The
+        correction is ``z − (preload(point) − preload(post))``; where a neighbour has no data, none.
+        """
+        z = scan.xyz[:, 2]
+        if scan.frac_rows is None or scan.frac_cols is None or self._preload is None or z.size == 0:
+            return z
+        rf, cf = scan.frac_rows, scan.frac_cols
+        p = self._preload
+        nr, nc = p.shape
+        if nr < 2 or nc < 2:
+            return z
+        r0 = np.clip(np.floor(rf).astype(np.int64), 0, nr - 2)
+        c0 = np.clip(np.floor(cf).astype(np.int64), 0, nc - 2)
+        fr, fc = np.clip(rf - r0, 0.0, 1.0), np.clip(cf - c0, 0.0, 1.0)
+        at_point = (p[r0, c0] * (1 - fr) * (1 - fc) + p[r0 + 1, c0] * fr * (1 - fc)
+                    + p[r0, c0 + 1] * (1 - fr) * fc + p[r0 + 1, c0 + 1] * fr * fc)
+        offset = at_point - p[scan.rows, scan.cols]
+        return np.where(np.isfinite(offset), z - offset, z)
+
+    def _push_window(self, scan_id: int, xyz: NDArray[np.float64]) -> None:
+        cap = max(1, self.config.max_window_points // self.config.window_scans)
+        if xyz.shape[0] > cap:
+            rng = np.random.default_rng([self.config.seed, scan_id])
+            xyz = xyz[np.sort(rng.choice(xyz.shape[0], cap, replace=False))]
+        self._window.append(np.ascontiguousarray(xyz, dtype=np.float64))
+
+    def _fit(self, window: NDArray[np.float64]) -> GaussianMixtureModel | None:
+        cfg = self.config
+        cold = (not cfg.warm_start or self._warm is None
+                or (cfg.cold_start_every > 0 and self._scans_since_cold >= cfg.cold_start_every))
+        try:
+            sweep = fit_gmm_sweep(window, k_min=cfg.k_min, k_max=cfg.k_max, tol=cfg.tol,
+                                  max_iter=cfg.max_iter, seed=cfg.seed, reg_covar=cfg.reg_covar,
+                                  warm=None if cold else self._warm)
+        except GmmError as exc:
+            logger.debug("no GMM this scan: %s", exc)
+            return None
+        self._scans_since_cold = 1 if cold else self._scans_since_cold + 1
+        if cfg.warm_start:
+            self._warm = dict(sweep.models)
+        return sweep.best
+
+    def _update_gmm(self, scan_id: int, scan: FilteredScan, gamma: NDArray[np.float64]) -> MapUpdates:
+        cfg = self.config
+        if cfg.update_rule == "replace":
+            return self.map.apply_replace(scan_id, rows=scan.rows, cols=scan.cols, z=scan.xyz[:, 2],
+                                          gamma=gamma, tau_alt=cfg.tau_alt, tau_gamma=cfg.tau_gamma)
+        z_post = self._post_heights(scan) if cfg.fuse_slope_correction else scan.xyz[:, 2]
+        return self.map.apply_fuse(scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma,
+                                   sigma_v=scan.sigma_v, tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k,
+                                   min_reset_points=cfg.fuse_min_reset_points)
+
+    def process_scan(self, scan_id: int, points: object) -> ScanResult:
+        """Process one radar scan.
+
+        Parameters
+        ----------
+        scan_id : int
+            0-based scan id.
+        points : ndarray, structured, shape (N,)
+            Float fields ``x y z`` (map frame ENU metres, z MSL), ``sigma_h sigma_v`` (1-σ metres).
+
+        Raises
+        ------
+        ConversionError
+            If ``points`` is not a structured array with those fields.
+        """
+        t0 = time.perf_counter()
+        cfg = self.config
+        scan = self.point_filter.apply(points)
+        cur = scan.xyz
+        self._push_window(scan_id, cur)
+        window = self.window_points()
+        k_g = k_f = 0
+        bic_g = bic_f = 0.0
+        tried = adopted = False
+        gamma: NDArray[np.float64] | None = None
+        updates = MapUpdates.empty()
+        self._last_nested = None
+        if cfg.method == "gmm":
+            model = None
+            if window.shape[0] >= max(cfg.min_fit_points, cfg.k_min):
+                model = self._fit(window)
+            if model is not None:
+                bic_g = bic_f = model.bic
+                k_g = k_f = model.n_components
+                if cfg.nested:
+                    res = refine_nested(model, window, self._nested_cfg, tol=cfg.tol, max_iter=cfg.max_iter,
+                                        reg_covar=cfg.reg_covar, seed=cfg.seed, bic_global=bic_g)
+                    self._last_nested = res
+                    model, tried, adopted = res.model, res.tried, res.adopted
+                    k_f, bic_f = res.k_final, res.bic_final
+                if cur.shape[0]:
+                    gamma = model.gamma_max(cur)
+                    updates = self._update_gmm(scan_id, scan, gamma)
+        elif cfg.method == "averaging":
+            updates = averaging_update(self.map, scan_id, rows=scan.rows, cols=scan.cols, z=cur[:, 2],
+                                       tau_alt=cfg.tau_alt)
+        else:
+            if window.shape[0] >= cfg.kmeans_k:
+                k_g = k_f = cfg.kmeans_k
+            updates = kmeans_update(self.map, scan_id, window_xyz=window, current_xyz=cur, rows=scan.rows,
+                                    cols=scan.cols, n_clusters=cfg.kmeans_k, seed=cfg.seed,
+                                    tau_alt=cfg.tau_alt)
+        g = gamma if gamma is not None and gamma.size > 0 else None
+        stats = ScanStats(
+            scan_id=int(scan_id), points_raw=scan.points_raw, points_filtered=int(cur.shape[0]),
+            points_window=int(window.shape[0]), k_global=int(k_g), k_final=int(k_f), nested_tried=bool(tried),
+            nested_adopted=bool(adopted), bic_global=float(bic_g), bic_final=float(bic_f),
+            gamma_max_mean=float(g.mean()) if g is not None else 0.0,
+            gamma_max_min=float(g.min()) if g is not None else 0.0,
+            gamma_max_max=float(g.max()) if g is not None else 0.0, gamma_valid=g is not None,
+            cells_updated=len(updates), processing_ms=(time.perf_counter() - t0) * 1e3, method=cfg.method,
+            update_rule=cfg.update_rule,
+        )
+        return ScanResult(stats=stats, updates=updates, observed=scan.cells())

@@ -1,0 +1,23 @@
+"""The system's modes as types: which method maps, how the ``gmm`` method writes a cell, how scans are paced.
+
+``Literal`` types rather than enums: the values are what users write in YAML and ROS parameters and what
+``MapperStats`` carries as text, so a plain string of a checked set is the honest type. The tuples are the
+same sets at run time (for validation and for ``choices`` of the config fields).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, get_args
+
+__all__ = ["METHODS", "RUN_MODES", "UPDATE_RULES", "Method", "RunMode", "UpdateRule"]
+
+#: Which method maps: the paper's GMM, or one of its Table 9 baselines.
+Method = Literal["gmm", "averaging", "kmeans"]
+#: How the ``gmm`` method writes a cell: the paper's ``replace`` or our ``fuse``.
+UpdateRule = Literal["replace", "fuse"]
+#: How the radar paces its scans: after each command (``lockstep``) or at 4 Hz wall time (``realtime``).
+RunMode = Literal["lockstep", "realtime"]
+
+METHODS: tuple[Method, ...] = get_args(Method)
+UPDATE_RULES: tuple[UpdateRule, ...] = get_args(UpdateRule)
+RUN_MODES: tuple[RunMode, ...] = get_args(RunMode)

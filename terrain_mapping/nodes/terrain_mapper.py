@@ -1,0 +1,237 @@
+"""ROS node ``terrain_mapper``: radar scans in, map updates, statistics and the elevation grid out.
+
+Subscribes ``/radar/scan`` (RadarScan). For every scan it publishes ``/terrain/stats`` (MapperStats) and
+``/terrain/grid_updates`` (GridUpdate, possibly empty), and, on change and at most every
+``publish.elevation_period_s`` (steady clock), ``/terrain/elevation`` (ElevationGrid, transient local):
+the region of the map around the flight (the cells of the recent scans plus a margin), not the whole tile.
+The service ``~/save_map`` writes the whole map (every layer) to a GeoTIFF.
+
+Bad input never kills the node: a scan with missing PointCloud2 fields or in the wrong frame is logged
+and skipped; NaN/inf points are dropped and points outside the map ignored by the core; an empty scan
+is a valid scan with zero updates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
+from terrain_mapping_msgs.srv import SaveMap
+
+from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
+from terrain_mapping.domain.map_io import save_layers_geotiff
+from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
+from terrain_mapping.domain.terrain_sources import load_terrain
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import (
+    grid_region_georef,
+    grid_update_msg,
+    layers_to_elevation_grid,
+    mapper_stats_msg,
+    radar_scan_from_msg,
+)
+from terrain_mapping.ros.node_main import spin_node
+from terrain_mapping.ros.params import declare_config
+
+__all__ = ["MapNodeConfig", "TerrainMapperNode", "main", "save_map_geotiff"]
+
+
+@dataclass(frozen=True)
+class MapNodeConfig:
+    """The node's own parameters (besides ``mapper.*``)."""
+
+    terrain_source: str = param(
+        "", "preloaded map: sample:jacksboro, synthetic:rough|moderate|smooth or a DTED/GeoTIFF path"
+    )
+    terrain_seed: int = param(0, "seed of a synthetic terrain source", low=0)
+    spacing_arcsec: float = param(
+        1.0, "post spacing of the map, arc-seconds (1 = DTED Level 2)", low=0.0, high=60.0, low_exclusive=True
+    )
+    frame_id: str = param("map", "the frame radar points must be in")
+    elevation_period_s: float = param(
+        1.0, f"publish {topics.ELEVATION} at most this often, s", low=0.0, high=3600.0, low_exclusive=True
+    )
+    scan_queue_depth: int = param(
+        1000,
+        "scans queued for processing; realtime runs use 1 so a slow mapper "
+        "drops scans (counted) instead of falling behind",
+        low=1,
+        high=100000,
+    )
+    region_margin_cells: int = param(
+        30, f"cells around the recent scans' footprint in {topics.ELEVATION}", low=0, high=100000
+    )
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+class TerrainMapperNode(Node):
+    """Thin adapter around :class:`terrain_mapping.core.mapper.TerrainMapper`.
+
+    Parameters
+    ----------
+    mapper : TerrainMapper, optional
+        Injected with ``grid`` by tests and the graph runner; otherwise the preload is read from
+        ``map.terrain_source`` and the mapper built from ``mapper.*``.
+    grid : PostGrid, optional
+        The post grid of ``mapper``'s map (its geo-reference).
+    """
+
+    def __init__(
+        self,
+        *,
+        mapper: TerrainMapper | None = None,
+        grid: PostGrid | None = None,
+        node_config: MapNodeConfig | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__("terrain_mapper", **kwargs)
+        self.node_config = declare_config(
+            self,
+            MapNodeConfig,
+            prefix="map.",
+            overrides=dataclasses.asdict(node_config) if node_config is not None else None,
+        )
+        config = declare_config(
+            self,
+            MapperConfig,
+            prefix="mapper.",
+            overrides=dataclasses.asdict(mapper.config) if mapper is not None else None,
+        )
+        if mapper is None or grid is None:
+            mapper, grid = self._mapper_from_source(config)
+        self.mapper = mapper
+        self.grid = grid
+        self.scans_processed = 0
+        self.scans_skipped = 0
+        self.scans_dropped = 0
+        self._last_scan_id: int | None = None
+        self._dirty = False
+        self._last_elevation_wall = -np.inf
+        self._footprints: deque[tuple[int, int, int, int]] = deque(maxlen=config.window_scans)
+        self._last_header = None
+        self._stats_pub = self.create_publisher(
+            MapperStats, topics.MAPPER_STATS, topics.qos_for_topic(topics.MAPPER_STATS)
+        )
+        self._updates_pub = self.create_publisher(
+            GridUpdate, topics.GRID_UPDATES, topics.qos_for_topic(topics.GRID_UPDATES)
+        )
+        self._elev_pub = self.create_publisher(
+            ElevationGrid, topics.ELEVATION, topics.qos_for_topic(topics.ELEVATION)
+        )
+        self.create_subscription(
+            RadarScan,
+            topics.RADAR_SCAN,
+            self._on_scan,
+            topics.qos_for_topic(
+                topics.RADAR_SCAN, role="subscriber", depth=self.node_config.scan_queue_depth
+            ),
+        )
+        self.create_service(SaveMap, topics.SAVE_MAP_SERVICE, self._on_save_map)
+        self.create_timer(min(0.2, self.node_config.elevation_period_s), self._maybe_publish_elevation)
+
+    def _mapper_from_source(self, config: MapperConfig) -> tuple[TerrainMapper, PostGrid]:
+        source = self.node_config.terrain_source
+        if not source:
+            raise ScenarioError(
+                "terrain_mapper needs the parameter map.terrain_source (a DEM path, "
+                "sample:jacksboro or synthetic:...) when no mapper is injected"
+            )
+        dem = load_terrain(source, seed=self.node_config.terrain_seed)
+        grid, preload = resample_to_posts(dem, spacing_arcsec=self.node_config.spacing_arcsec)
+        mapper = TerrainMapper(
+            preload, grid.cells_of_xy, config, fractional_lookup=grid.fractional_cells_of_xy
+        )
+        return mapper, grid
+
+    # -- scans ------------------------------------------------------------------------------------
+    def _on_scan(self, msg: RadarScan) -> None:
+        try:
+            scan = radar_scan_from_msg(msg, expected_frame=self.node_config.frame_id)
+            result = self.mapper.process_scan(scan.scan_id, scan.points)
+        except TerrainMappingError as exc:
+            self.scans_skipped += 1
+            self.get_logger().warning(f"skipping scan {msg.scan_id}: {exc}")
+            self._note_received(int(msg.scan_id))  # skipped, not dropped: it did arrive
+            return
+        self._note_received(int(msg.scan_id))
+        self.scans_processed += 1
+        self._stats_pub.publish(mapper_stats_msg(result.stats, header=msg.header))
+        self._updates_pub.publish(grid_update_msg(result.stats.scan_id, result.updates, header=msg.header))
+        if result.footprint is not None:
+            self._footprints.append(result.footprint)
+        self._last_header = msg.header
+        if len(result.updates):
+            self._dirty = True
+
+    def _note_received(self, scan_id: int) -> None:
+        """Count the scans lost before this one (a gap in the ids: the queue overflowed in realtime)."""
+        if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
+            self.scans_dropped += scan_id - self._last_scan_id - 1
+        self._last_scan_id = scan_id
+
+    # -- elevation --------------------------------------------------------------------------------
+    def region(self) -> tuple[slice, slice]:
+        """Rows and columns of the map published on /terrain/elevation (recent footprint + margin)."""
+        m = self.node_config.region_margin_cells
+        if not self._footprints:
+            return slice(0, 0), slice(0, 0)
+        fp = np.array(self._footprints)
+        r0, r1 = max(0, fp[:, 0].min() - m), min(self.grid.rows, fp[:, 1].max() + m + 1)
+        c0, c1 = max(0, fp[:, 2].min() - m), min(self.grid.cols, fp[:, 3].max() + m + 1)
+        return slice(int(r0), int(r1)), slice(int(c0), int(c1))
+
+    def elevation_msg(self) -> ElevationGrid:
+        rs, cs = self.region()
+        layers = {name: arr[rs, cs] for name, arr in self.mapper.map.layers().items()}
+        georef = grid_region_georef(self.grid, rs, cs)
+        msg = layers_to_elevation_grid(layers, georef)
+        if self._last_header is not None:
+            msg.header = self._last_header
+        return msg
+
+    def publish_elevation(self) -> None:
+        """Publish the current region now (also called by the graph runner at the end of a run)."""
+        self._elev_pub.publish(self.elevation_msg())
+        self._dirty = False
+        self._last_elevation_wall = time.monotonic()
+
+    def _maybe_publish_elevation(self) -> None:
+        if (
+            self._dirty
+            and time.monotonic() - self._last_elevation_wall >= self.node_config.elevation_period_s
+        ):
+            self.publish_elevation()
+
+    def _on_save_map(self, request: SaveMap.Request, response: SaveMap.Response) -> SaveMap.Response:
+        try:
+            path = save_map_geotiff(request.path, self.mapper, self.grid)
+        except (TerrainMappingError, OSError, ValueError) as exc:
+            response.success, response.message = False, f"could not save the map to {request.path!r}: {exc}"
+            return response
+        response.success, response.message = True, f"wrote {path} ({self.grid.rows} x {self.grid.cols} posts)"
+        return response
+
+
+def save_map_geotiff(path: str, mapper: TerrainMapper, grid: PostGrid) -> Path:
+    """Write every layer of the map as a band of one GeoTIFF (EPSG:4326, NaN = no data)."""
+    return save_layers_geotiff(path, mapper.map.layers(), transform=grid.transform, crs=grid.crs)
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(lambda: TerrainMapperNode(), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""The graph's topics (DESIGN §3): names, message types and QoS roles, in one place.
+
+Every node, the recorder, the player, the replay, the run record and the graph runner take their topic
+names from here; a test fails when a topic name is written anywhere else in the code.
+
+QoS roles. Everything is reliable. Publishers are transient-local with a deep history. Readers that must
+not miss a message even when matched a moment late ask for that history: the ``recorder``, and the
+``loop`` links of the lockstep cycle (the controller's stats, the radar's commands), which would
+otherwise stall the loop when scan 0's stats beat discovery. A plain ``subscriber`` is volatile, so it
+matches any publisher (a real radar driver included) and never processes a message twice.
+``/terrain/elevation`` keeps one message: it is the latched map.
+
+This module imports rclpy only inside :func:`qos_for_topic`, so the names and types can be read (by the
+bag reader, the pure loop) without ROS.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Literal, get_args
+
+from terrain_mapping.domain.errors import BagError
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+
+__all__ = [
+    "AZIMUTH_COMMAND",
+    "CLOCK",
+    "ELEVATION",
+    "GRID_UPDATES",
+    "HISTORY_DEPTH",
+    "LATCHED_TOPICS",
+    "MAPPER_STATS",
+    "PER_SCAN_TOPICS",
+    "QOS_ROLES",
+    "RADAR_POINTS",
+    "RADAR_SCAN",
+    "SAVE_MAP_SERVICE",
+    "TOPIC_TYPES",
+    "QosRole",
+    "import_message_class",
+    "qos_for_topic",
+]
+
+RADAR_SCAN = "/radar/scan"
+RADAR_POINTS = "/radar/points"
+MAPPER_STATS = "/terrain/stats"
+GRID_UPDATES = "/terrain/grid_updates"
+ELEVATION = "/terrain/elevation"
+AZIMUTH_COMMAND = "/scan_controller/command"
+CLOCK = "/clock"
+#: The mapper's service that writes the whole map to a GeoTIFF (private to the node).
+SAVE_MAP_SERVICE = "~/save_map"
+
+#: Every topic of the graph and its type, as recorded.
+TOPIC_TYPES: dict[str, str] = {
+    RADAR_SCAN: "terrain_mapping_msgs/msg/RadarScan",
+    RADAR_POINTS: "sensor_msgs/msg/PointCloud2",
+    MAPPER_STATS: "terrain_mapping_msgs/msg/MapperStats",
+    GRID_UPDATES: "terrain_mapping_msgs/msg/GridUpdate",
+    ELEVATION: "terrain_mapping_msgs/msg/ElevationGrid",
+    AZIMUTH_COMMAND: "terrain_mapping_msgs/msg/AzimuthCommand",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
+#: Topics with one message per scan in lockstep; a lockstep run is over when the recorder holds all of
+#: them. (Waiting for the stats and commands alone could close the bag while the last scan's
+#: /radar/points, a bigger message on another writer, is still in flight.)
+PER_SCAN_TOPICS: tuple[str, ...] = (
+    RADAR_SCAN, RADAR_POINTS, CLOCK, MAPPER_STATS, GRID_UPDATES, AZIMUTH_COMMAND
+)
+
+#: The latched map: one message of history, delivered to late joiners.
+LATCHED_TOPICS = frozenset({ELEVATION})
+#: History a publisher keeps for late joiners: 25 s of scans at 4 Hz, far more than discovery takes
+#: (~2.5 s at worst here), and small enough that the history costs each node only a few MB.
+HISTORY_DEPTH = 100
+
+QosRole = Literal["publisher", "subscriber", "loop", "recorder"]
+QOS_ROLES: tuple[QosRole, ...] = get_args(QosRole)
+
+
+def qos_for_topic(topic: str, *, role: QosRole = "publisher", depth: int | None = None) -> QoSProfile:
+    """The QoS of ``topic`` for a ``publisher``, a ``subscriber``, a ``loop`` link or the ``recorder``.
+
+    ``depth`` overrides the history depth (e.g. a realtime mapper's queue of 1).
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if role not in QOS_ROLES:
+        raise ValueError(f"role must be one of {', '.join(QOS_ROLES)}; got {role!r}")
+    latched = topic in LATCHED_TOPICS
+    transient = role != "subscriber" or latched
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth if depth is not None else (1 if latched else HISTORY_DEPTH),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
+    )
+
+
+def import_message_class(msgtype: str) -> type:
+    """``"pkg/msg/Name"`` → the rosidl message class ``pkg.msg.Name``.
+
+    Raises
+    ------
+    BagError
+        The type is not of that form or its package is not installed.
+    """
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError) as exc:
+        raise BagError(f"cannot import message type {msgtype!r}: {exc}") from exc

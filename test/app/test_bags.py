@@ -1,0 +1,173 @@
+"""Recorded bags (issue 5): readable by rosbags and by the mcap library, complete, replayable, playable."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.node import Node
+from terrain_mapping_msgs.msg import MapperStats
+
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.app.player import BagPlayer
+from terrain_mapping.app.replay import replay_bag, scenario_from_bag
+from terrain_mapping.core.scan_stats import STATS_FIELDS
+from terrain_mapping.domain.errors import BagError
+from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.bag_types import open_bag
+
+from ..helpers import run_lockstep_graph, small_scenario_fixtures, without_runtime
+from ..ros_helpers import ros_session, spin_until
+
+PER_SCAN_TOPICS = sorted(set(topics.TOPIC_TYPES) - {topics.ELEVATION})
+
+
+scenario, terrain = small_scenario_fixtures()
+
+
+@pytest.fixture(scope="module")
+def recorded(scenario, terrain, tmp_path_factory):
+    return run_lockstep_graph(scenario, terrain, tmp_path_factory.mktemp("bag_run"))
+
+
+def test_the_bag_holds_every_topic_with_one_message_per_scan(scenario, recorded):
+    reader = open_bag(recorded.bag_dir)
+    try:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        decoded = {t: [] for t in types}
+        for conn, _t, raw in reader.messages():
+            decoded[conn.topic].append(reader.deserialize(raw, conn.msgtype))
+    finally:
+        reader.close()
+    assert types == topics.TOPIC_TYPES
+    for topic in PER_SCAN_TOPICS:
+        assert counts[topic] == scenario.scans, topic
+    assert counts[topics.ELEVATION] >= 1
+    assert {t: len(v) for t, v in decoded.items()} == counts
+    assert counts == recorded.message_counts
+    assert [m.scan_id for m in decoded[topics.RADAR_SCAN]] == list(range(scenario.scans))
+    assert [m.applies_from_scan for m in decoded[topics.AZIMUTH_COMMAND]] == list(
+        range(1, scenario.scans + 1)
+    )
+    clock = [m.clock.sec + m.clock.nanosec * 1e-9 for m in decoded[topics.CLOCK]]
+    assert clock == pytest.approx([0.25 * k for k in range(scenario.scans)])
+    last_map = decoded[topics.ELEVATION][-1]
+    assert "elevation" in last_map.layers and last_map.rows * last_map.cols > 0
+
+
+def test_the_bag_opens_with_the_mcap_reader_and_its_ros2_decoder(scenario, recorded):
+    mcap_files = list(recorded.bag_dir.glob("*.mcap"))
+    assert len(mcap_files) == 1 and (recorded.bag_dir / "metadata.yaml").is_file()
+    counts: Counter[str] = Counter()
+    scans = []
+    with open(mcap_files[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None, "the MCAP file has no summary: it was not closed"
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert set(channels) == set(topics.TOPIC_TYPES)
+        for channel in channels.values():
+            schema = summary.schemas[channel.schema_id]
+            assert schema.name == topics.TOPIC_TYPES[channel.topic] and schema.encoding == "ros2msg"
+            assert channel.message_encoding == "cdr"
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            if channel.topic == topics.RADAR_SCAN:
+                scans.append((msg.scan_id, msg.look_azimuth_deg, [fld.name for fld in msg.points.fields]))
+    assert dict(counts) == recorded.message_counts
+    assert [s[0] for s in scans] == list(range(scenario.scans))
+    assert scans[1][1] == -scans[3][1] < 0  # left then right
+    assert scans[0][2][:5] == ["x", "y", "z", "sigma_h", "sigma_v"]
+    assert _by_topic(summary, summary.statistics.channel_message_counts) == dict(counts)
+
+
+def _by_topic(summary, per_channel: dict[int, int]) -> dict[str, int]:
+    return {summary.channels[cid].topic: n for cid, n in per_channel.items()}
+
+
+def test_the_bag_carries_the_resolved_scenario(scenario, recorded):
+    assert scenario_from_bag(recorded.bag_dir).resolved() == scenario.resolved()
+
+
+def test_replaying_the_bag_through_the_same_mapper_reproduces_its_stats_and_updates(recorded, terrain):
+    scenario = scenario_from_bag(recorded.bag_dir)
+    replayed = replay_bag(recorded.bag_dir, scenario, world=build_world(scenario, terrain=terrain))
+    original = recorded.record
+    assert len(replayed.scans) == len(original.scans) == scenario.scans
+    for a, b in zip(original.scans, replayed.scans, strict=True):
+        assert without_runtime(a.stats) == without_runtime(b.stats), f"scan {a.scan_id}"
+        assert (a.scan_id, a.azimuth_limit_deg, a.look_azimuth_deg) == (
+            b.scan_id,
+            b.azimuth_limit_deg,
+            b.look_azimuth_deg,
+        )
+    assert [u.scan_id for u in original.updates] == [u.scan_id for u in replayed.updates]
+    for a, b in zip(original.updates, replayed.updates, strict=True):
+        np.testing.assert_array_equal(a.rows, b.rows)
+        np.testing.assert_array_equal(a.cols, b.cols)
+        np.testing.assert_array_equal(a.new, b.new)
+    np.testing.assert_array_equal(original.observed, replayed.observed)
+
+
+def test_replaying_with_another_update_rule_changes_the_rule_only_in_the_mapper(recorded, terrain):
+    fuse = scenario_from_bag(recorded.bag_dir).with_overrides(mapper={"update_rule": "fuse"})
+    replayed = replay_bag(recorded.bag_dir, fuse, world=build_world(fuse, terrain=terrain))
+    assert {s.stats.update_rule for s in replayed.scans} == {"fuse"}
+    # the same recorded scans went in: same points, same limits
+    assert [s.azimuth_limit_deg for s in replayed.scans] == [
+        s.azimuth_limit_deg for s in recorded.record.scans
+    ]
+    assert [s.stats.points_filtered for s in replayed.scans] == [
+        s.stats.points_filtered for s in recorded.record.scans
+    ]
+
+
+def test_playing_the_bag_into_a_mapper_node_reproduces_the_recorded_stats(recorded, terrain):
+    scenario = scenario_from_bag(recorded.bag_dir)
+    world = build_world(scenario, terrain=terrain)
+    got: list[MapperStats] = []
+    with ros_session() as (context, executor):
+        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
+        player_node = Node("bag_player", context=context)
+        probe = Node("probe", context=context)
+        for node in (mapper, player_node, probe):
+            executor.add_node(node)
+        probe.create_subscription(
+            MapperStats, topics.MAPPER_STATS, got.append,
+            topics.qos_for_topic(topics.MAPPER_STATS, role="subscriber"),
+        )
+        player = BagPlayer(player_node, recorded.bag_dir, topics=[topics.RADAR_SCAN], rate=None)
+        try:
+            assert spin_until(executor, lambda: player.subscriber_counts()[topics.RADAR_SCAN] > 0)
+            assert spin_until(executor, lambda: mapper.count_publishers(topics.MAPPER_STATS) > 0)
+            assert spin_until(executor, lambda: probe.count_publishers(topics.MAPPER_STATS) > 0)
+            assert player.play(lambda t: executor.spin_once(timeout_sec=t)) == scenario.scans
+            assert spin_until(executor, lambda: len(got) == scenario.scans, timeout_s=30)
+        finally:
+            player.close()
+    fields = [f for f in STATS_FIELDS if f != "processing_ms"]
+    for msg, rec in zip(got, recorded.record.scans, strict=True):
+        assert {f: getattr(msg, f) for f in fields} == {f: getattr(rec.stats, f) for f in fields}
+
+
+def test_opening_something_that_is_not_a_bag_says_so(tmp_path):
+    with pytest.raises(BagError, match="does not exist"):
+        open_bag(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError, match="cannot open bag"):
+        open_bag(tmp_path / "empty")
+
+
+def test_the_player_refuses_a_bad_rate_or_topic(recorded):
+    with ros_session() as (context, _executor):
+        node = Node("player", context=context)
+        with pytest.raises(BagError, match="rate"):
+            BagPlayer(node, recorded.bag_dir, rate=0.0)
+        with pytest.raises(BagError, match="/no/such/topic"):
+            BagPlayer(node, recorded.bag_dir, topics=["/no/such/topic"])
+        node.destroy_node()

@@ -1,0 +1,48 @@
+"""The committed example bag still opens, holds the graph's topics, and replays deterministically."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.app.replay import replay_bag, scenario_from_bag
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.bag_types import open_bag
+
+BAG = Path(__file__).resolve().parents[2] / "bags" / "jacksboro_small"
+
+
+def test_the_example_bag_holds_every_topic_of_the_graph_with_one_message_per_scan():
+    reader = open_bag(BAG)
+    try:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+    assert set(counts) == set(topics.TOPIC_TYPES) and types == topics.TOPIC_TYPES
+    for topic in topics.PER_SCAN_TOPICS:
+        assert counts[topic] == 24, topic
+    with open(next(BAG.glob("*.mcap")), "rb") as f:
+        decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert decoded == sum(counts.values())
+
+
+def test_the_example_bag_replays_deterministically_through_both_rules():
+    scenario = scenario_from_bag(BAG)
+    assert scenario.scans == 24 and scenario.terrain["source"] == "sample:jacksboro"
+    world = build_world(scenario)
+    first = replay_bag(BAG, scenario, world=world)
+    second = replay_bag(BAG, scenario, world=build_world(scenario, world.terrain))
+    assert len(first.scans) == len(second.scans) == 24
+    assert [s.stats.cells_updated for s in first.scans] == [s.stats.cells_updated for s in second.scans]
+    rows1, cols1, _, new1 = first.all_updates()
+    rows2, cols2, _, new2 = second.all_updates()
+    assert np.array_equal(rows1, rows2) and np.array_equal(cols1, cols2) and np.array_equal(new1, new2)
+    fuse = scenario.with_overrides(mapper={"update_rule": "fuse"})
+    fused = replay_bag(BAG, fuse, world=build_world(fuse, world.terrain))
+    assert len(fused.scans) == 24 and sum(s.stats.cells_updated for s in fused.scans) > 0
+    assert np.isfinite(fused.final_map(world.terrain.preload)).all()

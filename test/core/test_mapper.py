@@ -1,0 +1,263 @@
+"""Tests of the per-scan mapper pipeline on synthetic terrain with a simple square-cell lookup."""
+
+from __future__ import annotations
+
+import math
+import resource
+
+import numpy as np
+import pytest
+
+from terrain_mapping.core.gmm import fit_gmm_bic
+from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
+from terrain_mapping.domain.errors import ConfigError, ConversionError
+from terrain_mapping.domain.radar_scan import POINT_FIELDS
+
+CELL = 30.0
+SHAPE = (40, 100)  # 1.2 km x 3 km
+
+
+def lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row 0 = north: y from 1200 (row 0) down to 0; x from 0 (col 0)."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    rows = np.floor((SHAPE[0] * CELL - y) / CELL)
+    cols = np.floor(x / CELL)
+    inside = np.isfinite(rows) & np.isfinite(cols) & (rows >= 0) & (rows < SHAPE[0]) & (cols >= 0) & (
+        cols < SHAPE[1])
+    rows = np.clip(np.nan_to_num(rows), 0, SHAPE[0] - 1).astype(np.int64)
+    cols = np.clip(np.nan_to_num(cols), 0, SHAPE[1] - 1).astype(np.int64)
+    return rows, cols, inside
+
+
+def surface(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return 600.0 + 40.0 * np.sin(x / 700.0) + 25.0 * np.cos(y / 400.0)
+
+
+def preload() -> np.ndarray:
+    r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
+    return surface((c + 0.5) * CELL, SHAPE[0] * CELL - (r + 0.5) * CELL).astype(np.float32)
+
+
+def scan(seed: int, n: int = 300, change: float = 0.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    pts = np.zeros(n, dtype=[(f, np.float32) for f in POINT_FIELDS])
+    x, y = rng.uniform(0.0, 3000.0, n), rng.uniform(0.0, 1200.0, n)
+    sv = rng.uniform(3.0, 20.0, n)
+    z = surface(x, y) + rng.normal(0.0, 1.0, n) * sv
+    z += np.where((x > 1000.0) & (x < 1600.0) & (y > 300.0) & (y < 900.0), change, 0.0)
+    pts["x"], pts["y"], pts["z"], pts["sigma_h"], pts["sigma_v"] = x, y, z, 17.0, sv
+    return pts
+
+
+def stats_are_finite(stats: object) -> bool:
+    return all(math.isfinite(v) for v in vars(stats).values() if isinstance(v, float))
+
+
+def test_a_scan_is_filtered_windowed_modelled_and_updates_cells() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    pts = scan(0, change=30.0)
+    res = mapper.process_scan(0, pts)
+    s = res.stats
+    keep = pts["sigma_v"] < 17.0
+    assert s.points_raw == 300 and s.points_filtered == int(keep.sum()) == s.points_window
+    assert 2 <= s.k_global <= 5 and s.k_final >= s.k_global
+    assert s.gamma_valid and 0.0 < s.gamma_max_min <= s.gamma_max_mean <= s.gamma_max_max <= 1.0
+    assert s.cells_updated == len(res.updates) > 0 and s.method == "gmm"
+    assert np.all(res.updates.gamma > 0.8)
+    assert np.all(np.abs(res.updates.new - res.updates.old) > 3.0)
+    assert stats_are_finite(s) and s.processing_ms > 0.0
+
+
+def test_the_global_model_is_the_bic_best_fit_of_the_window() -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=False))
+    for k in range(3):
+        res = mapper.process_scan(k, scan(k))
+    window = mapper.window_points()
+    assert res.stats.points_window == window.shape[0]
+    assert res.stats.bic_global == pytest.approx(fit_gmm_bic(window).bic)
+
+
+def test_nan_inf_high_sigma_and_off_map_points_are_dropped() -> None:
+    pts = scan(1, n=10)
+    pts["sigma_v"] = 5.0
+    pts["z"][0] = np.nan
+    pts["x"][1] = np.inf
+    pts["sigma_v"][2] = 17.0
+    pts["sigma_v"][3] = np.nan
+    pts["x"][4] = -50.0
+    pts["y"][5] = 5000.0
+    res = TerrainMapper(preload(), lookup).process_scan(0, pts)
+    assert res.stats.points_raw == 10 and res.stats.points_filtered == 4
+
+
+def test_an_empty_scan_is_valid_with_zero_updates_and_nan_free_stats() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    res = mapper.process_scan(0, scan(0, n=0))
+    s = res.stats
+    assert len(res.updates) == 0 and s.cells_updated == 0 and s.points_window == 0
+    assert s.k_global == s.k_final == 0 and not s.gamma_valid
+    assert stats_are_finite(s)
+
+
+def test_too_few_points_for_a_gmm_give_zero_updates() -> None:
+    res = TerrainMapper(preload(), lookup).process_scan(0, scan(0, n=8))
+    assert res.stats.k_global == 0 and len(res.updates) == 0 and stats_are_finite(res.stats)
+
+
+def test_the_window_holds_only_the_last_window_scans() -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(window_scans=3, nested=False))
+    sizes = []
+    for k in range(6):
+        sizes.append(mapper.process_scan(k, scan(k)).stats.points_filtered)
+    assert mapper.window_points().shape[0] == sum(sizes[-3:])
+
+
+def test_a_huge_scan_is_subsampled_into_the_window_but_fully_used_for_updates() -> None:
+    cfg = MapperConfig(max_window_points=1200, window_scans=12, nested=False)
+    mapper = TerrainMapper(preload(), lookup, cfg)
+    res = mapper.process_scan(0, scan(2, n=5000, change=40.0))
+    assert res.stats.points_window == 100
+    assert res.stats.points_filtered > 1000
+    assert res.stats.cells_updated > 100
+
+
+def test_points_only_update_in_their_own_scan() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    first = mapper.process_scan(0, scan(3, change=30.0))
+    empty = mapper.process_scan(1, scan(3, n=0))
+    assert len(first.updates) > 0 and len(empty.updates) == 0
+    assert np.all(mapper.map.last_update_scan[first.updates.rows, first.updates.cols] == 0)
+
+
+def test_results_are_deterministic_by_seed() -> None:
+    runs = []
+    for _ in range(2):
+        mapper = TerrainMapper(preload(), lookup, MapperConfig(seed=5))
+        runs.append([mapper.process_scan(k, scan(k, change=20.0)) for k in range(4)])
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a.updates.new, b.updates.new)
+        assert a.stats.bic_final == b.stats.bic_final
+
+
+def test_warm_start_keeps_the_bic_of_a_cold_sweep() -> None:
+    warm = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=True, cold_start_every=0))
+    cold = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=False))
+    for k in range(8):
+        a, b = warm.process_scan(k, scan(k)), cold.process_scan(k, scan(k))
+    assert a.stats.bic_global <= b.stats.bic_global + 0.005 * abs(b.stats.bic_global)
+
+
+@pytest.mark.parametrize("method", ["averaging", "kmeans"])
+def test_baseline_methods_update_changed_cells_and_report_sentinels(method: str) -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(method=method))
+    res = mapper.process_scan(0, scan(4, change=40.0))
+    assert res.stats.method == method and res.stats.cells_updated > 0
+    assert not res.stats.gamma_valid and stats_are_finite(res.stats)
+    assert res.stats.k_final == (3 if method == "kmeans" else 0)
+
+
+def test_fuse_rule_runs_through_the_pipeline_and_never_writes_nan() -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"))
+    for k in range(5):
+        mapper.process_scan(k, scan(k, change=30.0))
+    assert np.all(np.isfinite(mapper.map.elevation)) and np.all(np.isfinite(mapper.map.variance))
+    assert mapper.map.update_count.sum() > 0
+
+
+def test_points_without_the_radar_fields_are_refused() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    with pytest.raises(ConversionError, match="sigma_v"):
+        mapper.process_scan(0, np.zeros(3, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("sigma_h", "f4")]))
+    with pytest.raises(ConversionError, match="structured"):
+        mapper.process_scan(0, np.zeros((3, 5)))
+
+
+def test_invalid_parameters_are_refused_by_name() -> None:
+    with pytest.raises(ConfigError, match="update_rule"):
+        MapperConfig(update_rule="average")
+    with pytest.raises(ConfigError, match="k_min"):
+        MapperConfig(k_min=5, k_max=2)
+    with pytest.raises(ConfigError, match="tau_gamma"):
+        MapperConfig(tau_gamma=1.5)
+
+
+def test_resident_memory_stays_flat_over_many_scans() -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(window_scans=4, nested=False, k_max=3))
+    pts = scan(0, n=200)
+    for k in range(100):
+        mapper.process_scan(k, pts)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for k in range(100, 400):
+        mapper.process_scan(k, pts)
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert (after - before) < 20 * 1024  # kB
+    assert len(mapper._window) == 4
+
+
+def fractional_lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The fractional (row, col) matching ``lookup``: post (r, c) centred at ((c + 0.5) CELL, ...)."""
+    return (SHAPE[0] * CELL - np.asarray(y)) / CELL - 0.5, np.asarray(x) / CELL - 0.5
+
+
+def exact_scan(seed: int, n: int = 400) -> np.ndarray:
+    """Points exactly on the (unchanged) surface, anywhere within their cells, small σ_v."""
+    rng = np.random.default_rng(seed)
+    pts = np.zeros(n, dtype=[(f, np.float32) for f in POINT_FIELDS])
+    x, y = rng.uniform(30.0, 2970.0, n), rng.uniform(30.0, 1170.0, n)
+    pts["x"], pts["y"], pts["z"], pts["sigma_h"], pts["sigma_v"] = x, y, surface(x, y), 17.0, 2.0
+    return pts
+
+
+def test_the_fractional_lookup_picks_the_same_cells_as_the_cell_lookup() -> None:
+    pts = exact_scan(0)
+    a = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse")).process_scan(0, pts)
+    b = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
+                      fractional_lookup=fractional_lookup).process_scan(0, pts)
+    assert a.stats.points_filtered == b.stats.points_filtered == 400
+
+
+@pytest.mark.parametrize("correct", [True, False])
+def test_fuse_slope_correction_keeps_an_unchanged_sloping_map_in_place(correct: bool) -> None:
+    # Exact points off their posts on a slope differ from the post height by up to ~2 m; carried to
+    # the post along the preloaded surface they agree with it, so fusion leaves the map where it was.
+    cfg = MapperConfig(update_rule="fuse", fuse_slope_correction=correct)
+    mapper = TerrainMapper(preload(), lookup, cfg, fractional_lookup=fractional_lookup)
+    before = mapper.map.elevation.copy()
+    for k in range(6):
+        mapper.process_scan(k, exact_scan(k))
+    moved = np.abs(mapper.map.elevation - before)
+    if correct:
+        assert moved.max() < 0.1
+    else:
+        assert moved.max() > 0.3
+
+
+def test_fuse_holds_a_change_seen_by_one_point_until_a_second_confirms_it() -> None:
+    from terrain_mapping.core.elevation_map import ElevationMap
+
+    emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
+    up = emap.apply_fuse(0, rows=[0], cols=[0], z=[160.0], gamma=[0.99], sigma_v=[3.0], min_reset_points=2)
+    assert len(up) == 0 and emap.elevation[0, 0] == 100.0
+    up = emap.apply_fuse(1, rows=[0], cols=[0], z=[158.0], gamma=[0.99], sigma_v=[3.0], min_reset_points=2)
+    assert len(up) == 1 and emap.elevation[0, 0] == pytest.approx(159.0, abs=0.01)
+
+
+def test_finite_but_impossible_heights_never_reach_the_map() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    pts = scan(0, change=30.0)
+    pts["z"][:50] = 1e30
+    pts["z"][50:60] = -1e6
+    res = mapper.process_scan(0, pts)
+    assert res.stats.points_filtered == int((pts["sigma_v"][60:] < 17.0).sum())
+    assert np.nanmax(mapper.map.elevation) < 1000.0 and np.nanmin(mapper.map.elevation) > 0.0
+
+
+def test_the_scan_footprint_spans_exactly_the_cells_of_the_filtered_points() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    pts = scan(3)
+    res = mapper.process_scan(0, pts)
+    keep = pts["sigma_v"] < 17.0
+    rows, cols, inside = lookup(pts["x"][keep], pts["y"][keep])
+    assert res.footprint == (rows[inside].min(), rows[inside].max(), cols[inside].min(), cols[inside].max())
+    empty = np.zeros(0, dtype=pts.dtype)
+    assert mapper.process_scan(1, empty).footprint is None

@@ -1,0 +1,314 @@
+"""The terrain_mapper node in-process (issue 4): scans in, stats/updates/elevation out, bad input survived.
+
+The node runs on a private Context with a SingleThreadedExecutor beside a probe node that publishes
+RadarScans and reads everything the mapper publishes. The node's results are checked against the mapper
+core fed the same points, so "sensible" means "what the core computes", not just "plausible".
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
+from terrain_mapping_msgs.srv import SaveMap
+
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.domain.errors import ConfigError, ScenarioError, TerrainMappingError
+from terrain_mapping.domain.map_io import read_layers_geotiff
+from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import array_to_pointcloud2, elevation_grid_to_layers, radar_scan_msg
+
+from ..helpers import small_scenario_fixtures
+from ..ros_helpers import ros_session, spin_for, spin_until
+
+scenario, terrain = small_scenario_fixtures()
+
+
+@pytest.fixture
+def world(scenario, terrain):
+    """A fresh mapper (and radar) on the shared terrain."""
+    return build_world(scenario, terrain=terrain)
+
+
+class Probe:
+    """Publishes RadarScans; collects stats, updates and elevation grids."""
+
+    def __init__(self, context, executor) -> None:
+        self.node = Node("probe", context=context)
+        executor.add_node(self.node)
+        self.stats: list[MapperStats] = []
+        self.updates: list[GridUpdate] = []
+        self.elevation: list[tuple[float, ElevationGrid]] = []
+        self.scan_pub = self.node.create_publisher(
+            RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
+        )
+        sub = {"role": "subscriber"}
+        self.node.create_subscription(
+            MapperStats, topics.MAPPER_STATS, self.stats.append,
+            topics.qos_for_topic(topics.MAPPER_STATS, **sub),
+        )
+        self.node.create_subscription(
+            GridUpdate,
+            topics.GRID_UPDATES,
+            self.updates.append,
+            topics.qos_for_topic(topics.GRID_UPDATES, **sub),
+        )
+        self.node.create_subscription(
+            ElevationGrid,
+            topics.ELEVATION,
+            lambda m: self.elevation.append((time.monotonic(), m)),
+            topics.qos_for_topic(topics.ELEVATION, **sub),
+        )
+
+    def wait_matched(self, executor) -> None:
+        assert spin_until(executor, lambda: self.scan_pub.get_subscription_count() > 0)
+
+
+def scan_msg(world, scan_id: int, points=None, frame: str = "map") -> RadarScan:
+    """The radar's scan ``scan_id``, optionally with other points or in another frame."""
+    data = world.radar.scan(scan_id, 1.0)
+    msg = radar_scan_msg(data)
+    if points is not None:
+        msg.points = array_to_pointcloud2(points, header=msg.header)
+    msg.header.frame_id = frame
+    msg.points.header.frame_id = frame
+    return msg
+
+
+def start_mapper(context, executor, world, **node_config) -> TerrainMapperNode:
+    node = TerrainMapperNode(
+        mapper=world.mapper, grid=world.grid, context=context, node_config=MapNodeConfig(**node_config)
+    )
+    executor.add_node(node)
+    return node
+
+
+def test_mapper_node_publishes_what_the_core_computes_for_a_scan(scenario, terrain, world):
+    reference = build_world(scenario, terrain=terrain).mapper
+    msg = scan_msg(world, 0)
+    points = world.radar.scan(0, 1.0).points
+    expected = reference.process_scan(0, points)
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world)
+        probe = Probe(context, executor)
+        probe.wait_matched(executor)
+        probe.scan_pub.publish(msg)
+        assert spin_until(executor, lambda: probe.stats and probe.updates, timeout_s=20)
+
+    s, u, e = probe.stats[0], probe.updates[0], expected.stats
+    assert (s.scan_id, u.scan_id) == (0, 0)
+    assert s.header.stamp == msg.header.stamp and u.header.stamp == msg.header.stamp
+    assert s.points_raw == len(points) == e.points_raw
+    assert 0 < s.points_filtered == e.points_filtered <= s.points_raw
+    assert s.points_window == s.points_filtered  # the window holds one scan
+    assert 2 <= s.k_global == e.k_global <= 5 and s.k_final == e.k_final
+    assert s.bic_global == pytest.approx(e.bic_global) and s.bic_final == pytest.approx(e.bic_final)
+    assert 0.0 <= s.gamma_max_min <= s.gamma_max_mean <= s.gamma_max_max <= 1.0
+    assert s.gamma_max_mean == pytest.approx(e.gamma_max_mean)
+    assert s.processing_ms > 0 and (s.method, s.update_rule) == ("gmm", "replace")
+    assert s.cells_updated == len(u.rows) == len(expected.updates) > 0
+    rows, cols = np.asarray(u.rows), np.asarray(u.cols)
+    new, old = np.asarray(u.new_elevation_m), np.asarray(u.old_elevation_m)
+    np.testing.assert_array_equal(rows, expected.updates.rows)
+    np.testing.assert_array_equal(cols, expected.updates.cols)
+    np.testing.assert_array_equal(new, expected.updates.new)
+    assert np.all(np.abs(new - old) > scenario.mapper.tau_alt)
+    assert np.all(np.asarray(u.gamma_max) > scenario.mapper.tau_gamma)
+    np.testing.assert_array_equal(old, terrain.preload[rows, cols])
+    np.testing.assert_array_equal(mapper.mapper.map.elevation[rows, cols], new)
+
+
+def test_mapper_node_survives_bad_scans_and_the_map_never_holds_nan(world, terrain):
+    good = world.radar.scan(0, 1.0).points
+    n = len(good)
+    # scan 0: NaN and inf sprinkled over every field
+    dirty = good.copy()
+    dirty["x"][0:5] = np.nan
+    dirty["y"][5:10] = np.inf
+    dirty["z"][10:15] = -np.inf
+    dirty["z"][15:20] = np.nan
+    dirty["sigma_v"][20:25] = np.nan
+    dirty["sigma_h"][25:30] = np.inf
+    # scan 1: a cloud without sigma_v
+    no_sigma_v = np.zeros(n, dtype=[(f, "<f4") for f in ("x", "y", "z", "sigma_h")])
+    for f in no_sigma_v.dtype.names:
+        no_sigma_v[f] = good[f]
+    # scan 5: points far off the map, some of them absurdly far
+    outside = good.copy()
+    outside["x"] += 1e6
+    outside["x"][:10] = 1e30
+    outside["y"][10:20] = -3e38
+    # scan 6: an empty scan
+    empty = good[:0].copy()
+    wrong_cloud_frame = scan_msg(world, 3)
+    wrong_cloud_frame.points.header.frame_id = "base_link"  # the RadarScan header says map
+    truncated = scan_msg(world, 4)
+    truncated.points.data = truncated.points.data[:-7]  # not width x point_step bytes
+    msgs = [
+        scan_msg(world, 0, dirty),
+        scan_msg(world, 1, no_sigma_v),
+        scan_msg(world, 2, frame="base_link"),
+        wrong_cloud_frame,
+        truncated,
+        scan_msg(world, 5, outside),
+        scan_msg(world, 6, empty),
+        scan_msg(world, 7),
+    ]
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world)
+        probe = Probe(context, executor)
+        probe.wait_matched(executor)
+        for msg in msgs:
+            probe.scan_pub.publish(msg)
+        assert spin_until(executor, lambda: len(probe.stats) >= 4 and len(probe.updates) >= 4, timeout_s=30)
+        spin_for(executor, 0.2)
+        assert [s.scan_id for s in probe.stats] == [0, 5, 6, 7]
+        assert mapper.scans_skipped == 4 and mapper.scans_processed == 4
+        # skipped scans were received, not lost: they are not counted as dropped
+        assert mapper.scans_dropped == 0
+
+    by_id = {s.scan_id: s for s in probe.stats}
+    assert by_id[0].points_raw == n and by_id[0].points_filtered <= n - 30
+    assert by_id[0].points_filtered > 0 and 0.0 <= by_id[0].gamma_max_mean <= 1.0
+    assert by_id[5].points_raw == n and by_id[5].points_filtered == 0 and by_id[5].cells_updated == 0
+    assert by_id[6].points_raw == 0 and by_id[6].cells_updated == 0
+    upd = {u.scan_id: u for u in probe.updates}
+    assert len(upd[5].rows) == 0 and len(upd[6].rows) == 0
+    assert by_id[7].points_filtered > 0
+    for s in probe.stats:  # no NaN leaks into the statistics either
+        assert all(
+            np.isfinite([s.bic_global, s.bic_final, s.gamma_max_mean, s.gamma_max_min, s.gamma_max_max])
+        )
+    for name, layer in mapper.mapper.map.layers().items():
+        assert np.isfinite(layer).all(), f"layer {name} holds non-finite values"
+    assert np.all(np.abs(mapper.mapper.map.elevation - terrain.preload) < 500)
+
+
+def test_mapper_node_handles_a_million_point_scan_with_a_bounded_window(world):
+    good = world.radar.scan(0, 1.0).points
+    rng = np.random.default_rng(0)
+    big = np.resize(good, 1_000_000)
+    for f in ("x", "y", "z"):
+        big[f] += rng.normal(0.0, 2.0, big.size).astype(np.float32)
+    msg = scan_msg(world, 0, big)
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world)
+        probe = Probe(context, executor)
+        probe.wait_matched(executor)
+        probe.scan_pub.publish(msg)
+        assert spin_until(executor, lambda: probe.stats and probe.updates, timeout_s=60)
+        probe.scan_pub.publish(scan_msg(world, 1))  # and the node goes on
+        assert spin_until(executor, lambda: len(probe.stats) == 2, timeout_s=20)
+        window = mapper.mapper.window_points()
+    s = probe.stats[0]
+    cap = world.mapper.config.max_window_points
+    assert s.points_raw == 1_000_000 and s.points_filtered > 100_000
+    assert s.points_window <= cap // world.mapper.config.window_scans
+    assert len(window) <= cap
+    assert s.cells_updated == len(probe.updates[0].rows)
+    assert all(np.isfinite(layer).all() for layer in mapper.mapper.map.layers().values())
+
+
+def test_save_map_writes_every_layer_to_a_geotiff_and_refuses_other_paths(world, tmp_path):
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world)
+        probe = Probe(context, executor)
+        probe.wait_matched(executor)
+        probe.scan_pub.publish(scan_msg(world, 0))
+        assert spin_until(executor, lambda: probe.stats, timeout_s=20)
+        client = probe.node.create_client(SaveMap, "/terrain_mapper/save_map")
+        assert spin_until(executor, client.service_is_ready)
+
+        def call(path: str):
+            future = client.call_async(SaveMap.Request(path=path))
+            assert spin_until(executor, future.done, timeout_s=20)
+            return future.result()
+
+        bad = call(str(tmp_path / "map.png"))
+        (tmp_path / "a_file").touch()
+        unwritable = call(str(tmp_path / "a_file" / "map.tif"))  # a directory that is a file
+        good = call(str(tmp_path / "out" / "map.tif"))
+        expected = {name: layer.copy() for name, layer in mapper.mapper.map.layers().items()}
+
+    assert bad.success is False and ".tif" in bad.message
+    assert unwritable.success is False and "map.tif" in unwritable.message
+    assert good.success is True, good.message
+    layers = read_layers_geotiff(tmp_path / "out" / "map.tif")
+    assert set(layers) == set(expected) >= {"elevation", "update_count"}
+    for name, layer in expected.items():
+        assert layers[name].shape == world.grid.shape
+        np.testing.assert_array_equal(layers[name], layer)
+    assert layers["update_count"].sum() == probe.stats[0].cells_updated
+
+
+def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(world):
+    latched = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world, elevation_period_s=0.5)
+        probe = Probe(context, executor)
+        probe.wait_matched(executor)
+        probe.scan_pub.publish(scan_msg(world, 0))
+        assert spin_until(executor, lambda: probe.stats and probe.elevation, timeout_s=20)
+        assert probe.stats[0].cells_updated > 0
+        # on change, at most once per period (0.5 s here): scan 1's updates go out, but not at once
+        probe.scan_pub.publish(scan_msg(world, 1))
+        assert spin_until(executor, lambda: len(probe.elevation) == 2, timeout_s=10)
+        assert probe.stats[1].cells_updated > 0
+        (t1, _), (t2, _) = probe.elevation
+        assert t2 - t1 >= 0.4, "the elevation grid is not rate-limited"
+        # no change, no message
+        spin_for(executor, 0.8)
+        assert len(probe.elevation) == 2
+        expected_region = mapper.region()
+        expected_elev = mapper.mapper.map.elevation.copy()
+
+        late: list[ElevationGrid] = []
+        late_node = Node("late", context=context)
+        executor.add_node(late_node)
+        late_node.create_subscription(ElevationGrid, topics.ELEVATION, late.append, latched)
+        assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no map"
+
+    msg = late[-1]
+    layers, georef = elevation_grid_to_layers(msg)
+    assert {"elevation", "update_count"} <= set(layers)
+    rs, cs = expected_region
+    assert (georef.row_offset, georef.col_offset) == (rs.start, cs.start)
+    assert (georef.full_rows, georef.full_cols) == world.grid.shape
+    assert 0 < msg.rows < world.grid.rows and 0 < msg.cols < world.grid.cols
+    assert msg.rows * msg.cols < 0.5 * world.grid.rows * world.grid.cols, "that is the whole map"
+    np.testing.assert_array_equal(layers["elevation"], expected_elev[rs, cs])
+    assert layers["update_count"].sum() == sum(s.cells_updated for s in probe.stats) > 0
+    assert georef.north_deg == pytest.approx(world.grid.north_deg - rs.start * world.grid.dlat_deg)
+
+
+def test_mapper_node_refuses_invalid_parameters_and_a_missing_source(world, tmp_path):
+    with ros_session() as (context, _executor):
+        with pytest.raises(ConfigError, match=r"map\.spacing_arcsec.*\(0, 60\]"):
+            TerrainMapperNode(
+                mapper=world.mapper,
+                grid=world.grid,
+                context=context,
+                parameter_overrides=[Parameter("map.spacing_arcsec", value=-1.0)],
+            )
+        with pytest.raises(ConfigError, match=r"update_rule.*replace, fuse"):
+            TerrainMapperNode(
+                context=context, parameter_overrides=[Parameter("mapper.update_rule", value="x")]
+            )
+        with pytest.raises(ScenarioError, match=r"map\.terrain_source"):
+            TerrainMapperNode(context=context)
+        missing = tmp_path / "nowhere.dt2"
+        with pytest.raises(TerrainMappingError, match=r"nowhere\.dt2"):
+            TerrainMapperNode(
+                context=context, parameter_overrides=[Parameter("map.terrain_source", value=str(missing))]
+            )

@@ -1,0 +1,229 @@
+"""The radar_sim node in-process (issue 3): lockstep publishing, the look pattern, /clock, bad parameters.
+
+Each test runs the node on a private Context with a SingleThreadedExecutor and a probe node that plays
+the rest of the graph (a /radar/scan reader and a command publisher). Waiting is always polling with a
+deadline; "nothing happens" is checked by spinning for a bounded time and then proving, with a later
+message on the same reliable, ordered topic, that the ignored message was delivered and ignored.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
+
+from radar_sim.node import RadarSimNode, SimConfig
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.app.scenario import load_scenario
+from terrain_mapping.domain.errors import ConfigError, ScenarioError
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import radar_points_from_cloud
+
+from ..helpers import REPO, SMALL
+from ..ros_helpers import ros_session, spin_for, spin_until
+
+
+@pytest.fixture(scope="module")
+def world():
+    return build_world(load_scenario(SMALL))
+
+
+class Probe:
+    """The rest of the graph, seen from the radar: reads scans and clock, sends commands."""
+
+    def __init__(self, context, executor) -> None:
+        self.node = Node("probe", context=context)
+        executor.add_node(self.node)
+        self.scans: list[RadarScan] = []
+        self.clock: list[float] = []
+        self.cmd_pub = self.node.create_publisher(
+            AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
+        )
+        self.node.create_subscription(
+            RadarScan, topics.RADAR_SCAN, self.scans.append,
+            topics.qos_for_topic(topics.RADAR_SCAN, role="subscriber"),
+        )
+        self.node.create_subscription(
+            Clock,
+            topics.CLOCK,
+            lambda m: self.clock.append(m.clock.sec + m.clock.nanosec * 1e-9),
+            topics.qos_for_topic(topics.CLOCK, role="subscriber"),
+        )
+
+    def command(self, applies_from: int, limit: float, rule: str = "hold") -> None:
+        self.cmd_pub.publish(
+            AzimuthCommand(applies_from_scan=applies_from, azimuth_limit_deg=limit, rule=rule)
+        )
+
+
+def test_lockstep_radar_publishes_scan_0_only_once_a_reader_is_matched(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(model=world.radar, context=context, sim_config=SimConfig(scans=10))
+        executor.add_node(radar)
+        spin_for(executor, 0.3)
+        assert not radar.started and radar.next_scan == 0, "published with nobody listening"
+        probe = Probe(context, executor)
+        assert spin_until(executor, lambda: len(probe.scans) == 1, timeout_s=10)
+        scan = probe.scans[0]
+        assert scan.scan_id == 0 and scan.header.frame_id == "map"
+        assert scan.azimuth_limit_deg == pytest.approx(1.0)  # the initial limit
+        assert scan.look_azimuth_deg == 0.0 and scan.pattern_step == 0
+        assert len(radar_points_from_cloud(scan.points)) > 100
+
+
+def test_lockstep_radar_waits_for_the_command_of_the_next_scan_and_ignores_stale_ones(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(model=world.radar, context=context, sim_config=SimConfig(scans=10))
+        probe = Probe(context, executor)
+        executor.add_node(radar)
+        assert spin_until(executor, lambda: len(probe.scans) == 1 and len(probe.clock) == 1)
+        assert spin_until(executor, lambda: probe.cmd_pub.get_subscription_count() > 0)
+
+        spin_for(executor, 0.5)  # no command: no scan 1
+        assert len(probe.scans) == 1 and radar.next_scan == 1
+
+        probe.command(0, 4.0)  # stale: for the scan already taken
+        probe.command(2, 4.0)  # early: for a scan after the next
+        spin_for(executor, 0.5)
+        assert len(probe.scans) == 1
+
+        theta = 3.0
+        probe.command(1, theta, "increase")
+        assert spin_until(executor, lambda: len(probe.scans) == 2)
+        probe.command(1, 2.0)  # duplicate of the command already used
+        spin_for(executor, 0.3)
+        assert len(probe.scans) == 2
+        probe.command(2, theta)
+        assert spin_until(executor, lambda: len(probe.scans) == 3)
+        probe.command(3, theta)
+        assert spin_until(executor, lambda: len(probe.scans) == 4 and len(probe.clock) == 4)
+        spin_for(executor, 0.2)
+
+    # The stale, early and duplicate commands (delivered in order before the good ones) changed nothing.
+    assert [s.scan_id for s in probe.scans] == [0, 1, 2, 3]
+    assert [s.azimuth_limit_deg for s in probe.scans] == [1.0, theta, theta, theta]
+    assert [s.look_azimuth_deg for s in probe.scans] == [0.0, -theta, 0.0, theta]
+    assert [s.pattern_step for s in probe.scans] == [0, 1, 2, 3]
+    stamps = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in probe.scans]
+    assert stamps == pytest.approx([0.0, 0.25, 0.5, 0.75])
+    assert probe.clock == pytest.approx([0.0, 0.25, 0.5, 0.75])
+
+
+def test_commanded_limit_is_clipped_to_the_radar_maximum(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(model=world.radar, context=context, sim_config=SimConfig(scans=3))
+        probe = Probe(context, executor)
+        executor.add_node(radar)
+        assert spin_until(executor, lambda: len(probe.scans) == 1)
+        assert spin_until(executor, lambda: probe.cmd_pub.get_subscription_count() > 0)
+        probe.command(1, 40.0)
+        assert spin_until(executor, lambda: len(probe.scans) == 2)
+        probe.command(2, float("nan"))  # malformed: ignored, the radar keeps waiting
+        probe.command(2, 2.0)
+        assert spin_until(executor, lambda: len(probe.scans) == 3)
+        assert spin_until(executor, lambda: radar.done)
+    assert probe.scans[1].azimuth_limit_deg == pytest.approx(world.radar.config.max_limit_deg)
+    assert probe.scans[1].look_azimuth_deg == pytest.approx(-world.radar.config.max_limit_deg)
+    assert probe.scans[2].azimuth_limit_deg == 2.0
+
+
+def test_lockstep_radar_gives_up_when_no_command_comes(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(
+            model=world.radar, context=context, sim_config=SimConfig(scans=10, command_timeout_s=0.3)
+        )
+        probe = Probe(context, executor)
+        executor.add_node(radar)
+        assert spin_until(executor, lambda: radar.failed, timeout_s=10)
+        assert [s.scan_id for s in probe.scans] == [0]
+        probe.command(1, 2.0)  # too late: a failed radar stays stopped
+        spin_for(executor, 0.3)
+        assert radar.next_scan == 1
+
+
+def test_realtime_radar_also_waits_for_a_reader_before_scan_0(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(
+            model=world.radar, context=context, sim_config=SimConfig(mode="realtime", scans=3)
+        )
+        executor.add_node(radar)
+        spin_for(executor, 0.7)  # more than two scan periods
+        assert radar.next_scan == 0, "scans were published to nobody (lost, not even counted as dropped)"
+        probe = Probe(context, executor)
+        assert spin_until(executor, lambda: len(probe.scans) == 3, timeout_s=10)
+    assert [s.scan_id for s in probe.scans] == [0, 1, 2]
+
+
+def test_realtime_radar_scans_without_commands_and_uses_the_latest_one(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(
+            model=world.radar, context=context, sim_config=SimConfig(mode="realtime", scans=6)
+        )
+        probe = Probe(context, executor)
+        executor.add_node(radar)
+        assert spin_until(executor, lambda: len(probe.scans) >= 2, timeout_s=10)
+        assert spin_until(executor, lambda: probe.cmd_pub.get_subscription_count() > 0)
+        probe.command(0, 3.0)  # realtime: any command counts, whatever scan it names
+        assert spin_until(
+            executor, lambda: radar.done and len(probe.scans) == 6 and len(probe.clock) == 6, timeout_s=10
+        )
+    ids = [s.scan_id for s in probe.scans]
+    assert ids == list(range(6))
+    assert probe.scans[-1].azimuth_limit_deg == 3.0
+    assert probe.clock == pytest.approx([0.25 * k for k in range(6)])
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "expected"),
+    [
+        ("radar.range_max_m", -1.0, r"range_max_m.*\[100, 100000\]"),
+        ("radar.sigma_range_m", -3, r"sigma_range_m.*\[0, 1000\]"),
+        ("radar.n_depression", 0, r"n_depression.*\[1, 2000\]"),
+        ("sim.mode", "fast", r"mode.*lockstep, realtime"),
+        ("sim.command_timeout_s", 0.0, r"command_timeout_s.*\(0, 3600\]"),
+    ],
+)
+def test_invalid_parameters_are_refused_at_start_naming_the_parameter_and_range(world, name, value, expected):
+    with ros_session() as (context, _executor):
+        with pytest.raises(ConfigError, match=expected) as info:
+            RadarSimNode(
+                model=world.radar, context=context, parameter_overrides=[Parameter(name, value=value)]
+            )
+    prefix, field = name.split(".")
+    assert field in str(info.value) and f"{prefix}." in str(info.value)
+
+
+def test_radar_without_a_scenario_or_model_says_which_parameter_is_missing():
+    with ros_session() as (context, _executor):
+        with pytest.raises(ScenarioError, match=r"sim\.scenario_file"):
+            RadarSimNode(context=context)
+
+
+def test_radar_executable_exits_nonzero_naming_a_bad_ros_arg():
+    env = dict(os.environ)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "radar_sim.node",
+            "--ros-args",
+            "-p",
+            f"sim.scenario_file:={SMALL}",
+            "-p",
+            "radar.sigma_range_m:=-3",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+        env=env,
+    )
+    assert proc.returncode != 0
+    assert "sigma_range_m" in proc.stderr and "[0, 1000]" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr

@@ -1,0 +1,123 @@
+"""The scan_controller node in-process: MapperStats in, AzimuthCommand out, as the core policy decides."""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
+
+from scan_controller.node import ScanControllerNode
+from scan_controller.policy import ControllerConfig, make_policy
+from scan_controller.stats_input import controller_input
+from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.ros import topics
+from terrain_mapping.ros.conversions import scan_stats_from_msg
+
+from ..ros_helpers import ros_session, spin_for, spin_until
+
+RULES = {"increase", "decrease", "reset", "hold"}
+
+
+class Probe:
+    def __init__(self, context, executor) -> None:
+        self.node = Node("probe", context=context)
+        executor.add_node(self.node)
+        self.commands: list[AzimuthCommand] = []
+        self.stats_pub = self.node.create_publisher(
+            MapperStats, topics.MAPPER_STATS, topics.qos_for_topic(topics.MAPPER_STATS)
+        )
+        self.node.create_subscription(
+            AzimuthCommand,
+            topics.AZIMUTH_COMMAND,
+            self.commands.append,
+            topics.qos_for_topic(topics.AZIMUTH_COMMAND, role="subscriber"),
+        )
+
+
+def stats(scan_id: int, gamma: float = 0.95, cells: int = 50, method: str = "gmm") -> MapperStats:
+    msg = MapperStats(
+        scan_id=scan_id,
+        points_raw=400,
+        points_filtered=300,
+        points_window=300,
+        k_global=3,
+        k_final=3,
+        gamma_max_mean=gamma,
+        gamma_max_min=min(gamma, 0.5),
+        gamma_max_max=max(gamma, 0.99),
+        gamma_valid=method == "gmm",
+        cells_updated=cells,
+        method=method,
+        update_rule="replace",
+    )
+    msg.header.frame_id = "map"
+    msg.header.stamp.sec = scan_id // 4
+    msg.header.stamp.nanosec = (scan_id % 4) * 250_000_000
+    return msg
+
+
+def test_one_stats_message_gives_one_command_for_the_next_scan():
+    with ros_session() as (context, executor):
+        controller = ScanControllerNode(context=context)
+        executor.add_node(controller)
+        probe = Probe(context, executor)
+        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+        sent = stats(7)
+        probe.stats_pub.publish(sent)
+        assert spin_until(executor, lambda: probe.commands)
+        spin_for(executor, 0.2)
+    assert len(probe.commands) == 1 and controller.commands_sent == 1
+    cmd = probe.commands[0]
+    assert cmd.applies_from_scan == 8
+    assert cmd.rule in RULES and cmd.rule == "hold"
+    assert cmd.azimuth_limit_deg == 1.0  # the initial limit, within [1, 4]
+    assert cmd.header.stamp == sent.header.stamp
+
+
+def test_commands_follow_the_core_policy_over_a_run_of_scans():
+    """Well-explained scans widen the scan after 3 cycles; poor ones narrow it; as the core decides."""
+    config = ControllerConfig()
+    gammas = [0.95] * 12 + [0.5] * 8 + [0.95] * 4
+    sent = [stats(k, g, cells=30) for k, g in enumerate(gammas)]
+    sent.append(stats(len(sent), 0.0, cells=0, method="averaging"))  # no responsibilities: neutral
+    reference = make_policy(config)
+    expected = [
+        reference.step(controller_input(scan_stats_from_msg(m)))
+        for m in sent
+    ]
+    with ros_session() as (context, executor):
+        executor.add_node(ScanControllerNode(config=config, context=context))
+        probe = Probe(context, executor)
+        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+        for m in sent:
+            probe.stats_pub.publish(m)
+        assert spin_until(executor, lambda: len(probe.commands) == len(sent))
+    got = [(c.applies_from_scan, c.azimuth_limit_deg, c.rule) for c in probe.commands]
+    assert got == [(d.applies_from_scan, d.limit_deg, d.rule) for d in expected]
+    assert [c.applies_from_scan for c in probe.commands] == [m.scan_id + 1 for m in sent]
+    assert {c.rule for c in probe.commands} <= RULES
+    assert {"increase", "decrease"} <= {c.rule for c in probe.commands}, got
+    assert all(1.0 <= c.azimuth_limit_deg <= 4.0 for c in probe.commands)
+
+
+def test_malformed_stats_are_answered_with_a_hold_so_lockstep_goes_on():
+    with ros_session() as (context, executor):
+        controller = ScanControllerNode(context=context)
+        executor.add_node(controller)
+        probe = Probe(context, executor)
+        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+        probe.stats_pub.publish(stats(0, gamma=1.5))  # a responsibility above 1
+        probe.stats_pub.publish(stats(1))
+        assert spin_until(executor, lambda: len(probe.commands) >= 2)
+        spin_for(executor, 0.2)
+    assert [c.applies_from_scan for c in probe.commands] == [1, 2]
+    assert probe.commands[0].rule == "hold" and probe.commands[0].azimuth_limit_deg == 1.0
+
+
+def test_controller_refuses_invalid_parameters_naming_them():
+    with ros_session() as (context, _executor):
+        with pytest.raises(ConfigError, match=r"max_limit_deg.*\[0, 90\]"):
+            ScanControllerNode(context=context, parameter_overrides=[Parameter("max_limit_deg", value=-1.0)])
+        with pytest.raises(ConfigError, match=r"policy.*responsibility, update_count"):
+            ScanControllerNode(context=context, parameter_overrides=[Parameter("policy", value="greedy")])

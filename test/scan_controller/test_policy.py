@@ -1,0 +1,205 @@
+"""Tests of the azimuth scan policies at the thresholds of the paper's Table 1."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from scan_controller import (
+    ControllerConfig,
+    ControllerInput,
+    ControllerInputError,
+    ResponsibilityPolicy,
+    UpdateCountPolicy,
+    make_policy,
+)
+from terrain_mapping.domain.errors import ConfigError
+
+
+def feed(policy, gammas, cells, start=0):
+    """Step ``policy`` over scans ``start..``; ``cells`` is per scan (int or list)."""
+    if isinstance(cells, int):
+        cells = [cells] * len(gammas)
+    pairs = enumerate(zip(gammas, cells, strict=True))
+    return [policy.step(ControllerInput(start + i, g, n)) for i, (g, n) in pairs]
+
+
+def test_defaults_follow_the_paper():
+    c = ControllerConfig()
+    assert (c.increase_scans, c.decrease_scans, c.reset_scans) == (12, 8, 12)
+    assert (c.initial_limit_deg, c.min_limit_deg, c.max_limit_deg, c.step_deg) == (1.0, 1.0, 4.0, 1.0)
+
+
+def test_eleven_high_scans_do_not_increase_but_twelve_do():
+    p = ResponsibilityPolicy()
+    out = feed(p, [0.9] * 12, 10)
+    assert [d.rule for d in out[:11]] == ["hold"] * 11
+    assert out[11].rule == "increase"
+    assert out[11].limit_deg == 2.0
+    assert out[11].applies_from_scan == 12
+
+
+def test_a_mean_gamma_of_exactly_085_counts_as_high():
+    out = feed(ResponsibilityPolicy(), [0.85] * 12, 4)
+    assert out[-1].rule == "increase"
+
+
+def test_a_mean_gamma_just_below_085_breaks_the_increase_streak():
+    gammas = [0.9] * 11 + [0.8499] + [0.9] * 11
+    out = feed(ResponsibilityPolicy(), gammas, 10)
+    assert all(d.rule != "increase" for d in out)
+
+
+def test_forty_cells_over_the_window_do_not_increase_but_forty_one_do():
+    forty = [4] * 10 + [0, 0]
+    out = feed(ResponsibilityPolicy(), [0.95] * 12, forty)
+    assert sum(forty) == 40 and out[-1].rule == "hold"
+    forty_one = [4] * 10 + [1, 0]
+    out = feed(ResponsibilityPolicy(), [0.95] * 12, forty_one)
+    assert out[-1].rule == "increase"
+
+
+def test_the_cell_count_is_summed_over_the_last_twelve_scans_only():
+    # 50 cells on scan 0, none after: the window of scans 1..12 holds 0 cells, but scan 11's holds 50.
+    p = ResponsibilityPolicy()
+    out = feed(p, [0.9] * 12, [50] + [0] * 11)
+    assert out[11].rule == "increase"
+    p = ResponsibilityPolicy(ControllerConfig(reset_after_s=100.0))
+    out = feed(p, [0.5] + [0.9] * 12, [50] + [0] * 12)
+    assert all(d.rule == "hold" for d in out)
+
+
+def test_after_an_increase_the_next_needs_twelve_fresh_scans():
+    out = feed(ResponsibilityPolicy(), [0.9] * 24, 10)
+    rules = [d.rule for d in out]
+    assert rules.count("increase") == 2
+    assert rules.index("increase") == 11 and rules[23] == "increase"
+    assert out[22].limit_deg == 2.0 and out[23].limit_deg == 3.0
+
+
+def test_eight_low_scans_decrease_but_seven_do_not():
+    cfg = ControllerConfig(initial_limit_deg=3.0, reset_after_s=100.0)
+    out = feed(ResponsibilityPolicy(cfg), [0.7] * 8, 0)
+    assert [d.rule for d in out[:7]] == ["hold"] * 7
+    assert out[7].rule == "decrease" and out[7].limit_deg == 2.0
+
+
+def test_a_mean_gamma_just_above_07_breaks_the_decrease_streak():
+    cfg = ControllerConfig(initial_limit_deg=3.0, reset_after_s=100.0)
+    out = feed(ResponsibilityPolicy(cfg), [0.6] * 7 + [0.7001] + [0.6] * 7, 0)
+    assert all(d.limit_deg == 3.0 for d in out)
+
+
+def test_eleven_scans_without_a_step_change_keep_the_limit_and_twelve_reset_it():
+    p = ResponsibilityPolicy()
+    feed(p, [0.9] * 12, 10)  # increase to 2 deg on scan 11
+    # middling responsibility: neither rule fires, only the clock runs.
+    out = feed(p, [0.8] * 12, 10, start=12)
+    assert [d.limit_deg for d in out[:11]] == [2.0] * 11
+    assert out[11].rule == "reset" and out[11].limit_deg == 1.0 and out[11].applies_from_scan == 24
+
+
+def test_a_reset_at_the_initial_limit_is_a_hold():
+    out = feed(ResponsibilityPolicy(), [0.8] * 30, 0)
+    assert all(d.rule == "hold" and d.limit_deg == 1.0 for d in out)
+
+
+def test_an_increase_takes_precedence_over_a_reset_on_the_same_scan():
+    # scans 12..23 are high: increase and the 3 s reset both fall due on scan 23.
+    out = feed(ResponsibilityPolicy(), [0.9] * 24, 10)
+    assert out[23].rule == "increase"
+
+
+def test_the_limit_rises_to_four_degrees_and_drops_back_to_one():
+    out = feed(ResponsibilityPolicy(), [0.95] * 60, 10)
+    limits = [d.limit_deg for d in out]
+    assert max(limits) == 4.0
+    assert limits[11] == 2.0 and limits[23] == 3.0 and limits[35] == 4.0
+    # scan 47: an increase cannot move 4 deg, so the 3 s rule resets to 1 deg (paper Fig. 6d).
+    assert out[47].rule == "reset" and limits[47] == 1.0
+    assert limits[59] == 2.0
+
+
+def test_the_limit_never_leaves_its_bounds():
+    p = ResponsibilityPolicy(ControllerConfig(reset_after_s=1000.0))
+    out = feed(p, [0.99] * 200, 100)
+    assert max(d.limit_deg for d in out) == 4.0
+    assert out[-1].rule == "hold"
+    out = feed(p, [0.1] * 200, 0, start=200)
+    assert min(d.limit_deg for d in out) == 1.0
+    assert out[-1].limit_deg == 1.0 and out[-1].rule == "hold"
+
+
+def test_an_empty_scan_breaks_both_streaks_without_crashing():
+    p = ResponsibilityPolicy(ControllerConfig(reset_after_s=100.0))
+    out = feed(p, [0.9] * 11 + [math.nan] + [0.9] * 11, 10)
+    assert all(d.rule == "hold" for d in out)
+    p = ResponsibilityPolicy(ControllerConfig(initial_limit_deg=3.0, reset_after_s=100.0))
+    out = feed(p, [0.5] * 7 + [math.nan] + [0.5] * 7, 0)
+    assert all(d.limit_deg == 3.0 for d in out)
+
+
+def test_empty_scans_still_let_the_reset_clock_run():
+    p = ResponsibilityPolicy()
+    feed(p, [0.9] * 12, 10)
+    out = feed(p, [math.nan] * 12, 0, start=12)
+    assert out[-1].rule == "reset"
+
+
+def test_a_gap_in_scan_ids_breaks_the_streak():
+    p = ResponsibilityPolicy(ControllerConfig(reset_after_s=100.0))
+    out = feed(p, [0.9] * 6, 10) + feed(p, [0.9] * 6, 10, start=7)
+    assert all(d.rule == "hold" for d in out)
+
+
+def test_a_repeated_scan_id_holds_and_leaves_the_state_alone():
+    p = ResponsibilityPolicy()
+    feed(p, [0.9] * 11, 10)
+    d = p.step(ControllerInput(5, 0.1, 0))
+    assert d.rule == "hold" and d.applies_from_scan == 6 and d.limit_deg == 1.0
+    assert p.step(ControllerInput(11, 0.9, 10)).rule == "increase"
+
+
+def test_the_update_count_policy_widens_on_more_than_forty_cells_per_three_cycles():
+    p = UpdateCountPolicy()
+    out = feed(p, [math.nan] * 12, [4] * 10 + [1, 0])
+    assert out[-1].rule == "increase" and out[-1].limit_deg == 2.0
+    out = feed(UpdateCountPolicy(), [math.nan] * 12, [4] * 10 + [0, 0])
+    assert all(d.rule == "hold" for d in out)
+
+
+def test_the_update_count_policy_never_narrows_but_resets():
+    p = UpdateCountPolicy()
+    feed(p, [0.1] * 12, 10)
+    out = feed(p, [0.1] * 12, 0, start=12)
+    assert "decrease" not in [d.rule for d in out]
+    assert out[-1].rule == "reset" and out[-1].limit_deg == 1.0
+
+
+def test_make_policy_picks_the_configured_policy():
+    assert isinstance(make_policy(), ResponsibilityPolicy)
+    assert isinstance(make_policy(ControllerConfig(policy="update_count")), UpdateCountPolicy)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"max_limit_deg": 0.5}, "min_limit_deg"),
+        ({"initial_limit_deg": 5.0}, "initial_limit_deg"),
+        ({"decrease_resp": 0.9}, "decrease_resp"),
+        ({"increase_resp": 1.5}, r"increase_resp = 1.5 is out of range"),
+        ({"policy": "random"}, "one of responsibility, update_count"),
+        ({"scans_per_cycle": 0}, "scans_per_cycle"),
+    ],
+)
+def test_invalid_configs_are_refused_by_name(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        ControllerConfig(**kwargs)
+
+
+def test_malformed_inputs_are_refused_with_the_value():
+    with pytest.raises(ControllerInputError, match="cells_updated = -1"):
+        ControllerInput(0, 0.9, -1)
+    with pytest.raises(ControllerInputError, match=r"gamma_max_mean = 1.2"):
+        ControllerInput(0, 1.2, 3)
