@@ -1,0 +1,701 @@
+"""numba kernels of the 3-D Gaussian-mixture fit: the private implementation of :mod:`.gmm`.
+
+Nothing here validates its input: :mod:`terrain_mapping.core.gmm` checks shapes, dtypes and finiteness and
+passes C-contiguous float64 arrays (int64 for labels). K is the number of components, N of points. All
+coordinates are in the input units (map frame metres for the mapper), already centred on the points' mean
+by the caller. Outputs go into arrays the caller allocates (only :func:`kmeanspp` returns a new one).
+
+Storage conventions:
+
+- ``pc`` (K, 6): the inverse Cholesky factor of each covariance, ``M = L^-1`` with ``covariance = L L^T``,
+  lower triangle row by row (m00, m10, m11, m20, m21, m22). The Mahalanobis distance is ``|M d|^2``.
+- ``logdet`` (K,): ``log det M = -0.5 log det covariance``.
+- ``xs`` (3, N): points transposed, one row per coordinate, so the per-point loops run unit-stride and
+  LLVM vectorises them. ``x`` (N, 3) is the row-per-point layout.
+- ``sx`` (K, 3), ``sxx`` (K, 6): first and second moments of the points about a reference point per
+  component, the second as (xx, xy, xz, yy, yz, zz).
+
+Kernels:
+
+- :func:`chol_factors`: covariances (K, 3, 3) -> ``pc`` (K, 6), ``logdet`` (K,); False if one is not
+  positive definite.
+- :func:`log_prob`: ``xs`` (3, N) -> ``out`` (N, K), ``log w_k + log N(x_i | mu_k, Sigma_k)``.
+- :func:`m_step`: moments ``nk`` (K,), ``sx``, ``sxx`` -> weights (K,), means (K, 3), covariances (K, 3, 3).
+- :func:`exp_block`: ``exp(v)`` of up to :data:`BLOCK` values ``v <= 0`` (a vectorisable polynomial).
+- :func:`score`: ``xs`` (3, N) -> per point the largest weighted log-density, the sum over components of
+  ``exp(term - largest)`` and the argmax component, each (N,).
+- :func:`em`: EM iterations from a starting (weights, means, covariances), updated in place.
+- :func:`kmeanspp`: greedy k-means++ centres (k, 3) from ``x`` (N, 3) and uniform random numbers.
+- :func:`assign`: nearest centre of each point of ``xs`` (3, N).
+- :func:`lloyd`: Lloyd iterations on centres (k, 3), labels (N,) in place.
+- :func:`params_from_labels`: the M-step of one-hot responsibilities (hard labels (N,)).
+
+The per-block E-step shared by :func:`score` and :func:`em` is written once in :func:`block_log_sum_exp`,
+whose log-density part :func:`block_log_density` :func:`log_prob` also uses. Both are inlined into their
+callers at numba IR level (``inline="always"``), so they are compiled with the caller's fastmath flags:
+:func:`log_prob` stays strict IEEE, :func:`score` and :func:`em` use :data:`FASTMATH`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "BLOCK",
+    "FASTMATH",
+    "assign",
+    "block_log_density",
+    "block_log_sum_exp",
+    "chol_factors",
+    "component_offsets",
+    "em",
+    "exp_block",
+    "kmeanspp",
+    "lloyd",
+    "log_prob",
+    "m_step",
+    "params_from_labels",
+    "score",
+]
+
+LOG_2PI_3 = 3.0 * math.log(2.0 * math.pi)  # log((2 pi)^3), the 3-D normal's normalisation
+EPS10 = 10.0 * float(np.finfo(np.float64).eps)  # scikit-learn's guard against empty components
+
+# Fast maths without assuming away inf/NaN (no ``nnan``/``ninf``): assign() starts from an infinite
+# distance and em() from a log-likelihood of -inf. Reassociation and contraction let LLVM vectorise.
+FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
+BLOCK = 256  # points per block: the E-step's (K, BLOCK) scratch (2 KB per component) stays in cache
+LOG2E = 1.4426950408889634  # 1 / ln 2
+LN2_HI = 0.6931471803691238  # ln 2 in two parts (Cody-Waite): LN2_HI has 21 trailing zero bits, so
+LN2_LO = 1.9082149292705877e-10  # n * LN2_HI is exact for the |n| <= 1010 of exp_block()
+
+
+@njit(cache=True)
+def chol_factors(covs, pc, logdet):  # pragma: no cover - compiled
+    """Inverse Cholesky factors of 3x3 covariances (hand-written factorisation).
+
+    Parameters
+    ----------
+    covs : ndarray, shape (K, 3, 3)
+        Symmetric covariances, squared input units (only the lower triangle is read).
+    pc : ndarray, shape (K, 6)
+        Output: ``M = L^-1`` per component (see the module docstring), inverse input units.
+    logdet : ndarray, shape (K,)
+        Output: ``log det M = log m00 + log m11 + log m22``.
+
+    Returns
+    -------
+    bool
+        False as soon as a pivot is not positive (NaN included); ``pc``/``logdet`` are then partial.
+    """
+    for k in range(covs.shape[0]):
+        a = covs[k, 0, 0]
+        if not a > 0.0:
+            return False
+        l00 = math.sqrt(a)
+        l10 = covs[k, 1, 0] / l00
+        l20 = covs[k, 2, 0] / l00
+        b = covs[k, 1, 1] - l10 * l10
+        if not b > 0.0:
+            return False
+        l11 = math.sqrt(b)
+        l21 = (covs[k, 2, 1] - l20 * l10) / l11
+        c = covs[k, 2, 2] - l20 * l20 - l21 * l21
+        if not c > 0.0:
+            return False
+        l22 = math.sqrt(c)
+        m00, m11, m22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
+        m10 = -l10 * m00 * m11
+        m21 = -l21 * m11 * m22
+        m20 = -(l20 * m00 + l21 * m10) * m22
+        pc[k, 0], pc[k, 1], pc[k, 2] = m00, m10, m11
+        pc[k, 3], pc[k, 4], pc[k, 5] = m20, m21, m22
+        logdet[k] = math.log(m00) + math.log(m11) + math.log(m22)
+    return True
+
+
+@njit(inline="always")
+def component_offsets(weights, logdet, base):  # pragma: no cover - compiled
+    """``base[k] = log w_k + log det M_k - 1.5 log(2 pi)``: the weighted log-density at the mean.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (K,)
+        Mixing weights.
+    logdet : ndarray, shape (K,)
+        ``log det M`` from :func:`chol_factors`.
+    base : ndarray, shape (K,)
+        Output, natural log per cubic input unit.
+    """
+    for k in range(weights.shape[0]):
+        base[k] = math.log(weights[k]) + logdet[k] - 0.5 * LOG_2PI_3
+
+
+@njit(inline="always")
+def block_log_density(x0, x1, x2, nb, means, pc, base, lp):  # pragma: no cover - compiled
+    """Weighted log-density of a block of points under every component.
+
+    ``lp[k, j] = base[k] - 0.5 |M_k (x_j - mu_k)|^2``, the triangular solve written out. One component
+    per outer iteration so the inner loop over the block is unit-stride and vectorises.
+
+    Parameters
+    ----------
+    x0, x1, x2 : ndarray, shape (>= nb,)
+        x, y and z of the block's points, input units.
+    nb : int
+        Points in the block, at most ``lp.shape[1]``.
+    means : ndarray, shape (K, 3)
+        Component means, input units.
+    pc : ndarray, shape (K, 6)
+        Inverse Cholesky factors from :func:`chol_factors`.
+    base : ndarray, shape (K,)
+        Offsets from :func:`component_offsets`.
+    lp : ndarray, shape (K, >= nb)
+        Output: ``log w_k + log N(x_j | mu_k, Sigma_k)`` in ``lp[:, :nb]``.
+    """
+    for k in range(means.shape[0]):
+        m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
+        p0, p1, p2, p3, p4, p5 = pc[k, 0], pc[k, 1], pc[k, 2], pc[k, 3], pc[k, 4], pc[k, 5]
+        bk = base[k]
+        row = lp[k]
+        for j in range(nb):
+            d0 = x0[j] - m0
+            d1 = x1[j] - m1
+            d2 = x2[j] - m2
+            y0 = p0 * d0
+            y1 = p1 * d0 + p2 * d1
+            y2 = p3 * d0 + p4 * d1 + p5 * d2
+            row[j] = bk - 0.5 * (y0 * y0 + y1 * y1 + y2 * y2)
+
+
+@njit(cache=True)
+def log_prob(xs, weights, means, pc, logdet, out):  # pragma: no cover - compiled
+    """Weighted log-density of every point under every component (strict IEEE, no fastmath).
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units.
+    weights : ndarray, shape (K,)
+    means : ndarray, shape (K, 3)
+    pc : ndarray, shape (K, 6)
+    logdet : ndarray, shape (K,)
+        The mixture, ``pc`` and ``logdet`` from :func:`chol_factors`.
+    out : ndarray, shape (N, K)
+        Output: ``log w_k + log N(x_i | mu_k, Sigma_k)``, natural log per cubic input unit.
+    """
+    n, kk = xs.shape[1], weights.shape[0]
+    base = np.empty(kk)
+    component_offsets(weights, logdet, base)
+    lp = np.empty((kk, BLOCK))
+    for b0 in range(0, n, BLOCK):
+        nb = min(BLOCK, n - b0)
+        block_log_density(xs[0, b0:b0 + nb], xs[1, b0:b0 + nb], xs[2, b0:b0 + nb], nb, means, pc, base, lp)
+        # The caller's numpy post-processing wants point-major rows.
+        for j in range(nb):
+            for k in range(kk):
+                out[b0 + j, k] = lp[k, j]
+
+
+@njit(cache=True)
+def m_step(nk, sx, sxx, reg, n, weights, means, covs):  # pragma: no cover - compiled
+    """Mixture parameters from responsibility-weighted moments taken about the previous means.
+
+    Parameters
+    ----------
+    nk : ndarray, shape (K,)
+        Sum of responsibilities per component; :data:`EPS10` is added in place.
+    sx : ndarray, shape (K, 3)
+        Responsibility-weighted sum of ``x - means[k]``, input units.
+    sxx : ndarray, shape (K, 6)
+        Responsibility-weighted sum of ``(x - means[k])(x - means[k])^T`` (xx, xy, xz, yy, yz, zz).
+    reg : float
+        Added to every covariance diagonal, squared input units.
+    n : int
+        Number of points (unused; the weights are normalised by the sum of ``nk``).
+    weights : ndarray, shape (K,)
+        Output.
+    means : ndarray, shape (K, 3)
+        Input: the reference point of the moments; output: the new means (updated in place so the
+        moments about them never go through a large ``E[x^2] - E[x]^2`` cancellation).
+    covs : ndarray, shape (K, 3, 3)
+        Output, squared input units.
+    """
+    kk = weights.shape[0]
+    total = 0.0
+    for k in range(kk):
+        nk[k] += EPS10
+        total += nk[k]
+    for k in range(kk):
+        inv = 1.0 / nk[k]
+        m0, m1, m2 = sx[k, 0] * inv, sx[k, 1] * inv, sx[k, 2] * inv
+        means[k, 0] += m0
+        means[k, 1] += m1
+        means[k, 2] += m2
+        covs[k, 0, 0] = sxx[k, 0] * inv - m0 * m0 + reg
+        covs[k, 1, 1] = sxx[k, 3] * inv - m1 * m1 + reg
+        covs[k, 2, 2] = sxx[k, 5] * inv - m2 * m2 + reg
+        c01 = sxx[k, 1] * inv - m0 * m1
+        c02 = sxx[k, 2] * inv - m0 * m2
+        c12 = sxx[k, 4] * inv - m1 * m2
+        covs[k, 0, 1], covs[k, 1, 0] = c01, c01
+        covs[k, 0, 2], covs[k, 2, 0] = c02, c02
+        covs[k, 1, 2], covs[k, 2, 1] = c12, c12
+        weights[k] = nk[k] / total
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def exp_block(v, nb, out, ebits, efloat):  # pragma: no cover - compiled
+    """``out[j] = exp(v[j])`` for ``j < nb`` and ``v[j] <= 0`` (error about 1 ulp).
+
+    Parameters
+    ----------
+    v : ndarray, shape (>= nb,)
+        Exponents, at most 0 (values below -700 are clamped there; the result is then ~1e-304).
+    nb : int
+        Number of values.
+    out : ndarray, shape (>= nb,)
+        Output.
+    ebits : ndarray of int64, shape (>= nb,)
+        Scratch: the bits of ``2^n`` per value.
+    efloat : ndarray, shape (>= nb,)
+        ``ebits.view(np.float64)``, the same memory read as doubles.
+    """
+    # exp(v) for v <= 0 as 2^n * exp(r), |r| <= ln2/2, with a degree-13 Taylor polynomial (error ~1 ulp).
+    # Written as plain loops over contiguous arrays so LLVM vectorises it; libm's exp does not vectorise.
+    for j in range(nb):
+        x = v[j]
+        x = x if x > -700.0 else -700.0
+        n = math.floor(x * LOG2E + 0.5)
+        r = x - n * LN2_HI - n * LN2_LO
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        out[j] = p
+        ebits[j] = (np.int64(n) + 1023) << 52
+    for j in range(nb):
+        out[j] *= efloat[j]
+
+
+@njit(inline="always")
+def block_log_sum_exp(x0, x1, x2, nb, means, pc, base, lp, mx, ssum, tmp, ebits, efloat, labels,
+                      with_labels):  # pragma: no cover - compiled
+    """The E-step of one block: log-densities, their maximum and the sum of their exponentials.
+
+    With ``t_kj`` the weighted log-density of point j under component k (:func:`block_log_density`),
+    ``log p(x_j) = mx[j] + log(ssum[j])`` and the responsibilities are ``lp[k, j] / ssum[j]``.
+
+    Parameters
+    ----------
+    x0, x1, x2 : ndarray, shape (>= nb,)
+        x, y and z of the block's points, input units.
+    nb : int
+        Points in the block, at most ``lp.shape[1]``.
+    means, pc, base : ndarray, shapes (K, 3), (K, 6), (K,)
+        As for :func:`block_log_density`.
+    lp : ndarray, shape (K, >= nb)
+        Output: ``exp(t_kj - mx[j])``, the unnormalised responsibilities, each in (0, 1].
+    mx : ndarray, shape (>= nb,)
+        Output: ``max_k t_kj``.
+    ssum : ndarray, shape (>= nb,)
+        Output: ``sum_k exp(t_kj - mx[j])``, in [1, K].
+    tmp, ebits, efloat : ndarray, shape (>= nb,)
+        Scratch for :func:`exp_block` (``efloat`` is ``ebits.view(np.float64)``).
+    labels : ndarray of int64, shape (>= nb,) or (0,)
+        Output if ``with_labels``: the first ``k`` attaining the maximum; otherwise not touched.
+    with_labels : bool
+        Whether to write ``labels`` (:func:`em` does not need them; they cost it about 5 %).
+    """
+    block_log_density(x0, x1, x2, nb, means, pc, base, lp)
+    kk = lp.shape[0]
+    for j in range(nb):
+        mx[j] = lp[0, j]
+    if with_labels:
+        for j in range(nb):
+            labels[j] = 0
+    for k in range(1, kk):
+        row = lp[k]
+        if with_labels:
+            # Against the running maximum of components 0..k-1, so the strict > keeps the lowest index.
+            for j in range(nb):
+                labels[j] = k if row[j] > mx[j] else labels[j]
+        for j in range(nb):
+            mx[j] = row[j] if row[j] > mx[j] else mx[j]
+    for j in range(nb):
+        ssum[j] = 0.0
+    for k in range(kk):
+        row = lp[k]
+        for j in range(nb):
+            tmp[j] = row[j] - mx[j]
+        exp_block(tmp, nb, row, ebits, efloat)
+        for j in range(nb):
+            ssum[j] += row[j]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def score(xs, weights, means, pc, logdet, mx_out, s_out, labels):  # pragma: no cover - compiled
+    """Per-point log-sum-exp terms of the mixture density.
+
+    ``log p(x) = mx_out + log(s_out)`` and ``gamma_max = 1 / s_out`` are left to the caller (numpy's log
+    vectorises, libm's does not).
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units.
+    weights, means, pc, logdet : ndarray, shapes (K,), (K, 3), (K, 6), (K,)
+        The mixture, ``pc`` and ``logdet`` from :func:`chol_factors`.
+    mx_out : ndarray, shape (N,)
+        Output: the largest weighted log-density per point, natural log per cubic input unit.
+    s_out : ndarray, shape (N,)
+        Output: ``sum_k exp(term_k - mx_out)``, in [1, K].
+    labels : ndarray of int64, shape (N,)
+        Output: argmax component (lowest index on ties).
+    """
+    n, kk = xs.shape[1], weights.shape[0]
+    base = np.empty(kk)
+    component_offsets(weights, logdet, base)
+    lp = np.empty((kk, BLOCK))
+    tmp = np.empty(BLOCK)
+    ebits = np.empty(BLOCK, dtype=np.int64)
+    efloat = ebits.view(np.float64)
+    for b0 in range(0, n, BLOCK):
+        nb = min(BLOCK, n - b0)
+        block_log_sum_exp(xs[0, b0:b0 + nb], xs[1, b0:b0 + nb], xs[2, b0:b0 + nb], nb, means, pc, base,
+                          lp, mx_out[b0:b0 + nb], s_out[b0:b0 + nb], tmp, ebits, efloat, labels[b0:b0 + nb],
+                          True)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover - compiled
+    """EM iterations of a full-covariance mixture, parameters updated in place.
+
+    One iteration is a single pass over blocks of points: the E-step (:func:`block_log_sum_exp`) and the
+    M-step statistics about the current means, then :func:`m_step`. The mean log-likelihood is that of
+    the parameters before the iteration's M-step (scikit-learn's convention).
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units (centred by the caller).
+    weights, means, covs : ndarray, shapes (K,), (K, 3), (K, 3, 3)
+        Input: the start; output: the parameters after the last M-step.
+    tol : float
+        Stop when the mean log-likelihood per point changes by less than this.
+    max_iter : int
+        Iterations at most; ``trace`` must hold as many.
+    reg : float
+        Added to every covariance diagonal in each M-step, squared input units.
+    trace : ndarray, shape (>= max_iter,)
+        Output: mean log-likelihood per point of each iteration, natural log per cubic input unit.
+
+    Returns
+    -------
+    n_iter : int
+        Iterations run (entries of ``trace`` written).
+    converged : bool
+        Whether ``tol`` was met.
+    ok : bool
+        False if a covariance failed :func:`chol_factors` (the parameters are then those of the last
+        completed M-step).
+    """
+    n, kk = xs.shape[1], weights.shape[0]
+    pc = np.empty((kk, 6))
+    logdet = np.empty(kk)
+    base = np.empty(kk)
+    lp = np.empty((kk, BLOCK))
+    mx = np.empty(BLOCK)
+    ssum = np.empty(BLOCK)
+    no_labels = np.empty(0, dtype=np.int64)  # the E-step's argmax is not needed here
+    ebits = np.empty(BLOCK, dtype=np.int64)
+    efloat = ebits.view(np.float64)
+    tmp = np.empty(BLOCK)
+    nk = np.empty(kk)
+    sx = np.empty((kk, 3))
+    sxx = np.empty((kk, 6))
+    prev = -np.inf
+    n_iter = 0
+    for it in range(max_iter):
+        if not chol_factors(covs, pc, logdet):
+            return n_iter, False, False
+        component_offsets(weights, logdet, base)
+        nk[:] = 0.0
+        sx[:, :] = 0.0
+        sxx[:, :] = 0.0
+        total = 0.0
+        for b0 in range(0, n, BLOCK):
+            nb = min(BLOCK, n - b0)
+            x0 = xs[0, b0:b0 + nb]
+            x1 = xs[1, b0:b0 + nb]
+            x2 = xs[2, b0:b0 + nb]
+            block_log_sum_exp(x0, x1, x2, nb, means, pc, base, lp, mx, ssum, tmp, ebits, efloat, no_labels,
+                              False)
+            # Each sum lies in [1, K], so a product of 32 of them cannot overflow: one log per 32
+            # points instead of one per point (libm's log does not vectorise either).
+            for j0 in range(0, nb, 32):
+                prod = 1.0
+                for j in range(j0, min(j0 + 32, nb)):
+                    total += mx[j]
+                    prod *= ssum[j]
+                total += math.log(prod)
+            for j in range(nb):
+                ssum[j] = 1.0 / ssum[j]
+            for k in range(kk):
+                m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
+                row = lp[k]
+                a_n = a0 = a1 = a2 = a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+                for j in range(nb):
+                    r = row[j] * ssum[j]
+                    d0 = x0[j] - m0
+                    d1 = x1[j] - m1
+                    d2 = x2[j] - m2
+                    r0, r1, r2 = r * d0, r * d1, r * d2
+                    a_n += r
+                    a0 += r0
+                    a1 += r1
+                    a2 += r2
+                    a00 += r0 * d0
+                    a01 += r0 * d1
+                    a02 += r0 * d2
+                    a11 += r1 * d1
+                    a12 += r1 * d2
+                    a22 += r2 * d2
+                nk[k] += a_n
+                sx[k, 0] += a0
+                sx[k, 1] += a1
+                sx[k, 2] += a2
+                sxx[k, 0] += a00
+                sxx[k, 1] += a01
+                sxx[k, 2] += a02
+                sxx[k, 3] += a11
+                sxx[k, 4] += a12
+                sxx[k, 5] += a22
+        cur = total / n
+        trace[it] = cur
+        n_iter = it + 1
+        m_step(nk, sx, sxx, reg, n, weights, means, covs)
+        if abs(cur - prev) < tol:
+            return n_iter, True, True
+        prev = cur
+    return n_iter, False, True
+
+
+@njit(cache=True)
+def kmeanspp(x, k, u):  # pragma: no cover - compiled
+    """Greedy k-means++ seeding: of ``2 + int(log k)`` candidates per centre, the one that lowers the
+    k-means potential most.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 3)
+        Points, input units.
+    k : int
+        Number of centres, 1 <= k <= N.
+    u : ndarray, shape (1 + (k - 1) * (2 + int(log k)),)
+        Uniform random numbers in [0, 1): the first picks the first centre, the others the candidates
+        (each with probability proportional to the squared distance to the nearest chosen centre).
+
+    Returns
+    -------
+    ndarray, shape (k, 3)
+        The centres (points of ``x``), input units.
+    """
+    n = x.shape[0]
+    centers = np.empty((k, 3))
+    n_trials = 2 + int(math.log(k))
+    first = min(int(u[0] * n), n - 1)
+    centers[0, :] = x[first, :]
+    closest = np.empty(n)
+    cand = np.empty(n)
+    best = np.empty(n)
+    pot = 0.0
+    for i in range(n):
+        d0, d1, d2 = x[i, 0] - centers[0, 0], x[i, 1] - centers[0, 1], x[i, 2] - centers[0, 2]
+        closest[i] = d0 * d0 + d1 * d1 + d2 * d2
+        pot += closest[i]
+    ui = 1
+    for c in range(1, k):
+        best_pot = np.inf
+        best_idx = 0
+        for _t in range(n_trials):
+            target = u[ui] * pot
+            ui += 1
+            acc = 0.0
+            j = n - 1
+            for i in range(n):
+                acc += closest[i]
+                if acc > target:
+                    j = i
+                    break
+            p = 0.0
+            for i in range(n):
+                d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+                d = d0 * d0 + d1 * d1 + d2 * d2
+                cand[i] = d if d < closest[i] else closest[i]
+                p += cand[i]
+            if p < best_pot:
+                best_pot = p
+                best_idx = j
+                best[:] = cand
+        centers[c, :] = x[best_idx, :]
+        closest[:] = best
+        pot = best_pot
+    return centers
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def assign(xs, centers, labels, best):  # pragma: no cover - compiled
+    """Nearest centre of each point (lowest index on ties).
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units.
+    centers : ndarray, shape (k, 3)
+        Centres, input units.
+    labels : ndarray of int64, shape (N,)
+        Input: the previous labels; output: the new ones.
+    best : ndarray, shape (N,)
+        Output: squared distance to the nearest centre, squared input units.
+
+    Returns
+    -------
+    int
+        How many labels changed.
+    """
+    n, k = xs.shape[1], centers.shape[0]
+    new = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        best[j] = np.inf
+        new[j] = 0
+    for c in range(k):
+        c0, c1, c2 = centers[c, 0], centers[c, 1], centers[c, 2]
+        for j in range(n):
+            d0, d1, d2 = xs[0, j] - c0, xs[1, j] - c1, xs[2, j] - c2
+            d = d0 * d0 + d1 * d1 + d2 * d2
+            if d < best[j]:
+                best[j] = d
+                new[j] = c
+    changed = 0
+    for j in range(n):
+        if labels[j] != new[j]:
+            changed += 1
+            labels[j] = new[j]
+    return changed
+
+
+@njit(cache=True)
+def lloyd(x, xs, centers, max_iter, labels):  # pragma: no cover - compiled
+    """Lloyd iterations until no label changes or the centres move less than scikit-learn's tolerance.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 3)
+        Points centred on their mean, input units.
+    xs : ndarray, shape (3, N)
+        The same points, one row per coordinate.
+    centers : ndarray, shape (k, 3)
+        Input: the start (e.g. :func:`kmeanspp`); output: the final centres.
+    max_iter : int
+        Iterations at most.
+    labels : ndarray of int64, shape (N,)
+        Output: nearest final centre per point (start it at -1 so the first pass counts as a change).
+
+    Returns
+    -------
+    int
+        Iterations run.
+    """
+    n, k = x.shape[0], centers.shape[0]
+    # scikit-learn's KMeans stopping rule: squared centre shift below 1e-4 of the mean per-axis
+    # variance (x is centred, so the variance is the mean square).
+    tol = 0.0
+    for i in range(n):
+        tol += x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] + x[i, 2] * x[i, 2]
+    tol *= 1e-4 / (3.0 * n)
+    best = np.empty(n)
+    sums = np.empty((k, 3))
+    counts = np.empty(k)
+    n_iter = 0
+    for _it in range(max_iter):
+        n_iter += 1
+        if assign(xs, centers, labels, best) == 0:
+            return n_iter
+        sums[:, :] = 0.0
+        counts[:] = 0.0
+        for i in range(n):
+            c = labels[i]
+            counts[c] += 1.0
+            sums[c, 0] += x[i, 0]
+            sums[c, 1] += x[i, 1]
+            sums[c, 2] += x[i, 2]
+        shift = 0.0
+        for c in range(k):
+            if counts[c] > 0:  # an empty cluster keeps its centre
+                for a in range(3):
+                    v = sums[c, a] / counts[c]
+                    shift += (v - centers[c, a]) ** 2
+                    centers[c, a] = v
+        if shift <= tol:
+            break
+    # Labels consistent with the final centres.
+    assign(xs, centers, labels, best)
+    return n_iter
+
+
+@njit(cache=True)
+def params_from_labels(x, labels, reg, weights, means, covs):  # pragma: no cover - compiled
+    """Mixture parameters of hard labels (the first M-step after k-means).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 3)
+        Points, input units.
+    labels : ndarray of int64, shape (N,)
+        Component of each point, in [0, K).
+    reg : float
+        Added to every covariance diagonal, squared input units.
+    weights, means, covs : ndarray, shapes (K,), (K, 3), (K, 3, 3)
+        Output (an empty component gets mean 0 and covariance ``reg * I``).
+    """
+    n, k = x.shape[0], weights.shape[0]
+    nk = np.zeros(k)
+    sx = np.zeros((k, 3))
+    sxx = np.zeros((k, 6))
+    means[:, :] = 0.0
+    # One-hot responsibilities: the same M-step as EM, around a zero "previous mean".
+    for i in range(n):
+        c = labels[i]
+        nk[c] += 1.0
+        for a in range(3):
+            sx[c, a] += x[i, a]
+    for c in range(k):
+        if nk[c] > 0:
+            for a in range(3):
+                means[c, a] = sx[c, a] / nk[c]
+    sx[:, :] = 0.0
+    for i in range(n):
+        c = labels[i]
+        d0, d1, d2 = x[i, 0] - means[c, 0], x[i, 1] - means[c, 1], x[i, 2] - means[c, 2]
+        sxx[c, 0] += d0 * d0
+        sxx[c, 1] += d0 * d1
+        sxx[c, 2] += d0 * d2
+        sxx[c, 3] += d1 * d1
+        sxx[c, 4] += d1 * d2
+        sxx[c, 5] += d2 * d2
+    m_step(nk, sx, sxx, reg, n, weights, means, covs)
+
