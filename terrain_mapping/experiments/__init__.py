@@ -15,8 +15,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from terrain_mapping.errors import TerrainMappingError
-from terrain_mapping.experiments.common import DEFAULT_SEEDS, ExperimentResult
+from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult
 
 __all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
 

@@ -4,6 +4,10 @@
   ``--scans`` / ``--seeds`` for a reduced size;
 - ``all``: the four into ``DIR/<name>/``, then ``docs/results.md`` (``--doc`` to write it elsewhere);
 - ``doc``: only (re)write the results document from ``DIR/<name>/summary.json``.
+
+The document is written only if the runs support every claim of its prose (exit status 1 and the failed
+claims on stderr otherwise); ``--draft`` writes it anyway with the failed claims listed at its top, for
+reduced runs (``--scans``, ``--seeds``).
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import sys
 from pathlib import Path
 
 from terrain_mapping.experiments import EXPERIMENTS, run_experiment
+from terrain_mapping.experiments.claims import ClaimError
 from terrain_mapping.experiments.results_doc import DEFAULT_DOC, write_results_doc
 
 
@@ -28,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--copy-figures", type=Path, default=None, help="copy the figures here and link the copies"
     )
+    p.add_argument(
+        "--draft", action="store_true", help="write the document even if some claims fail (listed at its top)"
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     if args.name in EXPERIMENTS:
@@ -36,7 +44,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.name == "all":
         for name in EXPERIMENTS:
             run_experiment(name, out / name, scans=args.scans, seeds=args.seeds)
-    print(f"wrote {write_results_doc(out, args.doc, copy_figures_to=args.copy_figures)}")
+    try:
+        doc = write_results_doc(
+            out, args.doc, copy_figures_to=args.copy_figures, on_false_claim="mark" if args.draft else "raise"
+        )
+    except ClaimError as exc:
+        print(f"{exc}\nnot written: {args.doc} (use --draft to write it with the failed claims listed)",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {doc}")
     return 0
 
 

@@ -1,34 +1,37 @@
-"""What the mapper's nested refinement did on each scan, re-fitted from its window (Table 5, Figs. 7–10).
+"""What the mapper's nested refinement did on each scan, read from the mapper (Table 5, Figs. 7–10).
 
-:class:`NestedTap` observes a closed-loop run (the loop's per-scan hook): after each scan it takes the
-mapper's window (``TerrainMapper.window_points()``), re-fits the global K sweep with the mapper's own
-settings and calls ``refine_nested`` on it as the mapper does. That equals the mapper's computation only
-when the mapper starts every sweep cold (``warm_start: false``), so the Table 5 runs use that setting and
-:meth:`NestedTap.mismatches` checks every scan against the mapper's published stats. ``refine_nested``
-returns the candidate only when it is adopted, so the candidate of every tried scan is rebuilt with the
-public API (:func:`~terrain_mapping.nested.component_statistics` and one sub-sweep per refined
-component, spliced like the core) and checked against the core's ``gamma_mean_nested``.
+:class:`NestedTap` observes a closed-loop run (the loop's per-scan hook). After each scan it reads the
+mapper's window (:meth:`TerrainMapper.window_points
+<terrain_mapping.core.mapper.TerrainMapper.window_points>`) and the refinement the mapper just ran on it
+(:attr:`TerrainMapper.last_nested <terrain_mapping.core.mapper.TerrainMapper.last_nested>`: the global
+model, the spliced candidate whether adopted or not, and the sub-models), and records the global model
+against the candidate on that window. Nothing is fitted again, so the numbers are the mapper's own.
+
+:func:`delta_gamma`, :func:`change_stats` and :func:`window_shape` describe a tried scan's models for
+Figs. 9–10 and the results document.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.closed_loop import World
-from terrain_mapping.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
-from terrain_mapping.nested import component_statistics, refine_nested
+from terrain_mapping.app.closed_loop import World
+from terrain_mapping.core.gmm import GaussianMixtureModel
+from terrain_mapping.core.nested import NestedResult
 
-__all__ = ["NestedScan", "NestedTap", "splice"]
+__all__ = ["NestedModels", "NestedScan", "NestedTap", "change_stats", "delta_gamma", "window_shape"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class NestedScan:
-    """Global vs nested candidate on one scan's window (candidate = global when nothing was tried)."""
+    """Global model vs nested candidate on one scan's window (candidate = global when nothing was tried).
+
+    γ_max and BIC are over the window points (``n_window`` of them), BIC on map-frame metres; ``k_final``
+    and ``bic_final`` are those of the model the mapper went on with.
+    """
 
     scan_id: int
     n_window: int
@@ -47,130 +50,151 @@ class NestedScan:
 
     @property
     def bic_improvement(self) -> float:
+        """``BIC_global − BIC_nested`` (0 when nothing was tried); adoption needs more than 10."""
         return self.bic_global - self.bic_nested if self.tried else 0.0
 
 
-def splice(model: GaussianMixtureModel, subs: dict[int, GaussianMixtureModel]) -> GaussianMixtureModel:
-    """Replace component k of ``model`` by ``subs[k]`` (weights scaled by the parent's), as the core does."""
-    w, mu, cov = [], [], []
-    for k in range(model.n_components):
-        src = subs.get(k)
-        w.append(model.weights[k] * src.weights if src is not None else model.weights[k : k + 1])
-        mu.append(src.means if src is not None else model.means[k : k + 1])
-        cov.append(src.covariances if src is not None else model.covariances[k : k + 1])
-    weights = np.concatenate(w)
-    return GaussianMixtureModel(
-        weights / weights.sum(), np.concatenate(mu), np.concatenate(cov), n_points=model.n_points
-    )
+@dataclass(frozen=True, eq=False)
+class NestedModels:
+    """The models of one scan where nesting was tried, for the figures.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 3)
+        The window points, map frame ENU metres.
+    global_model, candidate : GaussianMixtureModel
+        The mapper's global model and its spliced nested candidate.
+    colours : ndarray, shape (K_candidate,), int64
+        Colour index of each candidate component: an unsplit component keeps its global index, the
+        sub-components of a split one take fresh indices from ``K_global`` on.
+    """
+
+    points: NDArray[np.float64]
+    global_model: GaussianMixtureModel
+    candidate: GaussianMixtureModel
+    colours: NDArray[np.int64]
+
+
+def _colours(res: NestedResult) -> NDArray[np.int64]:
+    """Colour index of each candidate component (see :class:`NestedModels`), in the candidate's order."""
+    k_global = res.global_model.n_components
+    fresh = iter(range(k_global, k_global + sum(m.n_components for m in res.subs.values())))
+    out: list[int] = []
+    for k in range(k_global):
+        sub = res.subs.get(k)
+        out.extend([next(fresh) for _ in range(sub.n_components)] if sub is not None else [k])
+    return np.array(out, dtype=np.int64)
 
 
 class NestedTap:
-    """Observer of a run: re-fits the mapper's window after every scan (see the module docstring)."""
+    """Observer of a run: records the mapper's nested refinement after every scan.
+
+    Attributes
+    ----------
+    scans : list of NestedScan
+        One per scan that fitted a GMM, in scan order.
+    models : dict of int to NestedModels
+        Scan id → its window and models, for the scans where nesting was tried.
+    """
 
     def __init__(self) -> None:
         self.scans: list[NestedScan] = []
-        #: scan → (window points, global model, candidate, colour index of each candidate component)
-        self.models: dict[
-            int, tuple[NDArray[np.float64], GaussianMixtureModel, GaussianMixtureModel, NDArray[np.int64]]
-        ] = {}
-        self.candidate_mismatch = 0
+        self.models: dict[int, NestedModels] = {}
 
     def __call__(self, world: World, scan_index: int) -> None:
-        mapper = world.mapper
-        cfg = mapper.config
-        x = np.array(mapper.window_points(), dtype=np.float64)
-        if x.shape[0] < max(cfg.min_fit_points, cfg.k_min) or cfg.method != "gmm":
+        """The loop's per-scan hook: read ``world.mapper`` right after its step for scan ``scan_index``."""
+        res = world.mapper.last_nested
+        if res is None:
             return
-        try:
-            g = fit_gmm_sweep(
-                x, cfg.k_min, cfg.k_max, cfg.tol, cfg.max_iter, cfg.seed, reg_covar=cfg.reg_covar
-            ).best
-        except GmmError:
-            return
-        ncfg = cfg.nested_config()
-        res = refine_nested(
-            g,
-            x,
-            ncfg,
-            tol=cfg.tol,
-            max_iter=cfg.max_iter,
-            reg_covar=cfg.reg_covar,
-            seed=cfg.seed,
-            bic_global=g.bic,
-        )
+        x = world.mapper.window_points()
+        g = res.global_model
         gam_g = g.gamma_max(x)
-        cand = g
-        colours = np.arange(g.n_components)
-        if res.tried:
-            _, _, _, labels = component_statistics(g, x)
-            subs = {
-                k: fit_gmm_sweep(
-                    x[labels == k],
-                    ncfg.k_min,
-                    ncfg.k_max,
-                    cfg.tol,
-                    cfg.max_iter,
-                    cfg.seed,
-                    reg_covar=cfg.reg_covar,
-                ).best
-                for k in res.refined
-            }
-            cand = splice(g, subs)
-            # an unsplit component keeps its global colour; sub-components take new ones
-            fresh = iter(range(g.n_components, g.n_components + cand.n_components))
-            colours = np.array(
-                [
-                    c
-                    for k in range(g.n_components)
-                    for c in ([next(fresh) for _ in range(subs[k].n_components)] if k in subs else [k])
-                ]
-            )
-        gam_n = cand.gamma_max(x)
-        if res.tried and not math.isclose(float(gam_n.mean()), res.gamma_mean_nested, rel_tol=1e-9):
-            self.candidate_mismatch += 1
-        bic_n = float(cand.bic_on(x)) if res.tried else float(g.bic)
+        cand = res.candidate
+        # With nothing tried the candidate column repeats the global model, so Fig. 7 has no gaps.
+        shown = cand if cand is not None else g
+        gam_n = shown.gamma_max(x) if cand is not None else gam_g
         self.scans.append(
             NestedScan(
                 scan_id=scan_index,
                 n_window=int(x.shape[0]),
                 k_global=g.n_components,
-                bic_global=float(g.bic),
+                bic_global=float(res.bic_global),
                 gamma_mean_global=float(gam_g.mean()),
                 gamma_min_global=float(gam_g.min()),
                 tried=res.tried,
                 adopted=res.adopted,
-                k_nested=cand.n_components,
-                bic_nested=bic_n,
+                k_nested=shown.n_components,
+                bic_nested=float(shown.bic),
                 gamma_mean_nested=float(gam_n.mean()),
                 gamma_min_nested=float(gam_n.min()),
                 k_final=res.k_final,
                 bic_final=float(res.bic_final),
             )
         )
-        if res.tried:
-            self.models[scan_index] = (x, g, cand, colours)
-
-    def mismatches(self, record_scans: list[Any]) -> int:
-        """Scans whose re-fit differs from the mapper's stats (K, BIC, tried, adopted, final K/BIC)."""
-        by_id = {s.scan_id: s.stats for s in record_scans}
-        bad = self.candidate_mismatch
-        for s in self.scans:
-            st = by_id[s.scan_id]
-            same = (
-                st["k_global"] == s.k_global
-                and st["k_final"] == s.k_final
-                and bool(st["nested_tried"]) == s.tried
-                and bool(st["nested_adopted"]) == s.adopted
-                and math.isclose(st["bic_global"], s.bic_global, rel_tol=1e-9, abs_tol=1e-6)
-                and math.isclose(st["bic_final"], s.bic_final, rel_tol=1e-9, abs_tol=1e-6)
+        if cand is not None:
+            self.models[scan_index] = NestedModels(
+                points=x, global_model=g, candidate=cand, colours=_colours(res)
             )
-            bad += not same
-        return bad
 
     def chosen(self) -> NestedScan | None:
+        """The scan Table 5 shows: the largest BIC improvement among the adopted scans, else among the
+        tried ones; with nothing tried, the scan of the lowest global mean γ_max (None without scans)."""
         adopted = [s for s in self.scans if s.adopted]
         tried = [s for s in self.scans if s.tried]
         pool = adopted or tried
         if pool:
             return max(pool, key=lambda s: s.bic_improvement)
         return min(self.scans, key=lambda s: s.gamma_mean_global) if self.scans else None
+
+
+def delta_gamma(m: NestedModels) -> NDArray[np.float64]:
+    """Per-point γ_max of the nested candidate minus the global model's on the window, shape (N,)."""
+    return m.candidate.gamma_max(m.points) - m.global_model.gamma_max(m.points)
+
+
+def change_stats(m: NestedModels) -> dict[str, float | None]:
+    """Per-point Δγ_max (nested − global) on a window: mean, % of points up/down by over 0.001 and the
+    correlation of z with Δγ_max over the moved points (None with fewer than three)."""
+    x, dg = m.points, delta_gamma(m)
+    moved = np.abs(dg) > 1e-3
+    corr = float(np.corrcoef(x[moved, 2], dg[moved])[0, 1]) if moved.sum() > 2 else None
+    return {
+        "mean": float(dg.mean()),
+        "pct_up": float(100 * np.mean(dg > 1e-3)),
+        "pct_down": float(100 * np.mean(dg < -1e-3)),
+        "corr_z_moved": corr,
+    }
+
+
+def window_shape(
+    m: NestedModels, platform_xyz: tuple[float, float, float], direction: tuple[float, float]
+) -> dict[str, float]:
+    """Where a window lies and how its global model cuts it (for the results document).
+
+    Parameters
+    ----------
+    m : NestedModels
+        The scan's window and models.
+    platform_xyz : tuple of 3 float
+        The aircraft's position at the scan, map frame metres.
+    direction : tuple of 2 float
+        Unit (east, north) direction of flight.
+
+    Returns
+    -------
+    dict
+        ``ahead_km_p05`` / ``ahead_km_p95``: 5th and 95th percentile of the window points' along-track
+        distance ahead of the aircraft, km; ``elongation_median``: median over the global model's
+        components of their along-track over their cross-track standard deviation (> 1: elongated along
+        the track).
+    """
+    x = m.points
+    along, cross = np.array(direction), np.array([-direction[1], direction[0]])
+    ahead = (x[:, :2] - np.array(platform_xyz[:2])) @ along / 1e3
+    cov = m.global_model.covariances[:, :2, :2]
+    ratio = np.sqrt((cov @ along @ along) / (cov @ cross @ cross))
+    return {
+        "ahead_km_p05": float(np.percentile(ahead, 5)),
+        "ahead_km_p95": float(np.percentile(ahead, 95)),
+        "elongation_median": float(np.median(ratio)),
+    }

@@ -8,17 +8,55 @@ repeats Table 6's Case 3 (uncertainty off, τ_alt = 1 m), which is how the basel
 
 from __future__ import annotations
 
-__all__ = ["TABLE5", "TABLE6", "TABLE7", "TABLE8", "TABLE9", "TERRAIN_REGIONS", "table8_mean_k"]
+from typing import TypedDict
+
+__all__ = [
+    "TABLE5",
+    "TABLE6",
+    "TABLE7",
+    "TABLE8",
+    "TABLE9",
+    "TERRAIN_REGIONS",
+    "Table5Model",
+    "Table5Paper",
+    "Table6Case",
+    "table8_mean_k",
+]
+
+
+class Table5Model(TypedDict):
+    """One model column of Table 5: components, mean and min γ_max, BIC (the paper's scale)."""
+
+    k: int
+    mean_gamma: float
+    min_gamma: float
+    bic: float
+
+
+# Functional syntax: "global" is a Python keyword.
+Table5Paper = TypedDict("Table5Paper", {"scan_id": int, "global": Table5Model, "nested": Table5Model})
+
+
+class Table6Case(TypedDict):
+    """One row of Table 6: the case, its setting and the map changes it reports (metres)."""
+
+    case: str
+    uncertainty: bool
+    tau_alt_m: float
+    updated_grids: int
+    avg_change_m: float
+    max_change_m: float
+
 
 #: Table 5: global vs nested GMM on Gangwon scan 96.
-TABLE5: dict[str, object] = {
+TABLE5: Table5Paper = {
     "scan_id": 96,
     "global": {"k": 5, "mean_gamma": 0.618, "min_gamma": 0.365, "bic": -2560.0},
     "nested": {"k": 8, "mean_gamma": 0.838, "min_gamma": 0.585, "bic": -2784.0},
 }
 
 #: Table 6: mapping performance according to uncertainty (Gangwon).
-TABLE6: list[dict[str, object]] = [
+TABLE6: list[Table6Case] = [
     {
         "case": "Case 1",
         "uncertainty": True,

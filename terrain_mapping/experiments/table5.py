@@ -1,17 +1,12 @@
 """Table 5 and Figs. 7–10: the global vs the nested GMM, per scan and on the scan where nesting matters most.
 
-How the per-scan numbers are obtained (and why they are what the mapper did; see
-:mod:`terrain_mapping.experiments.nested_tap`). The run is the rough
-scenario (``config/experiments/rough_jacksboro.yaml``, uncertainty on, rule ``replace``) with the mapper's
-``warm_start`` off, so every scan's global model is a cold K sweep, as in the paper, and a deterministic
-function of the mapper's window. After each scan's mapper step (the closed loop's progress hook) the
-experiment takes the mapper's window (``TerrainMapper.window_points()``), re-fits the global sweep with the
-mapper's own settings (``fit_gmm_sweep``) and calls ``refine_nested`` on it exactly as the mapper does; it
-then checks, scan by scan, that its K, BIC, nested tried/adopted and final K and BIC equal the mapper's
-published stats (``meta.mismatched_scans`` counts any difference; 0 expected). ``refine_nested`` returns
-the candidate model only when it is adopted, so for every tried scan the candidate is rebuilt with the
-public API (``component_statistics`` + a sub-sweep per refined component, spliced like the core does) and
-checked against the core's ``gamma_mean_nested``.
+How the per-scan numbers are obtained. The run is the rough scenario
+(``config/experiments/rough_jacksboro.yaml``, uncertainty on, rule ``replace``) with the mapper's
+``warm_start`` off, so every scan's global model is a cold K sweep on the window, as in the paper. After
+each scan's mapper step (the closed loop's progress hook) the
+:class:`~terrain_mapping.experiments.nested_tap.NestedTap` reads the mapper's window and the refinement
+it just ran (``TerrainMapper.last_nested``: the global model, the spliced candidate whether adopted or
+not, and the sub-models), so every number is the mapper's own computation.
 
 All γ and BIC numbers here are over the *window* points (the points the models are fitted on and the
 adoption test uses). The scan shown in Table 5 / Figs. 9–10 is the one with the largest BIC improvement
@@ -29,39 +24,37 @@ from typing import Any
 
 import matplotlib
 import numpy as np
-from numpy.typing import NDArray
 
-from terrain_mapping.closed_loop import World
-from terrain_mapping.experiments.common import (
-    CHANGE_KEYS,
-    DEFAULT_SEEDS,
-    TRUTH_KEYS,
-    ExperimentResult,
-    Runner,
-    Table,
-    fmt,
-    fmt_pm,
-    new_figure,
-    save_figure,
-    seed_row,
-    truth_cells,
-    truth_headers,
+from terrain_mapping.app.closed_loop import World
+from terrain_mapping.app.figures import new_figure, save_figure
+from terrain_mapping.app.run_record import RunRecord
+from terrain_mapping.core.modes import UpdateRule
+from terrain_mapping.domain.errors import ScenarioError
+from terrain_mapping.experiments.nested_tap import (
+    NestedModels,
+    NestedScan,
+    NestedTap,
+    change_stats,
+    delta_gamma,
+    window_shape,
 )
-from terrain_mapping.experiments.nested_tap import NestedScan, NestedTap
 from terrain_mapping.experiments.paper import TABLE5
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
+from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row
+from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, truth_cells, truth_headers
 
-__all__ = ["run_table5"]
+__all__ = ["VARIANTS", "run_table5"]
 
 SCENARIO = "rough_jacksboro"
+DPI = 110
 
-
-def _variants() -> list[tuple[str, str, bool]]:
-    return [
-        ("replace", "replace", True),
-        ("replace-nonested", "replace", False),
-        ("fuse", "fuse", True),
-        ("fuse-nonested", "fuse", False),
-    ]
+#: (run tag, update rule, nesting on); the tap observes the first (the paper's setting).
+VARIANTS: tuple[tuple[str, UpdateRule, bool], ...] = (
+    ("replace", "replace", True),
+    ("replace-nonested", "replace", False),
+    ("fuse", "fuse", True),
+    ("fuse-nonested", "fuse", False),
+)
 
 
 def run_table5(
@@ -73,35 +66,32 @@ def run_table5(
 ) -> ExperimentResult:
     """Run the Table 5 experiment into ``out_dir`` and return its result (not yet written)."""
     taps: dict[int, NestedTap] = {}
-    outcomes: dict[tuple[str, int], Any] = {}
-    mism = 0
-    total = len(seeds) * len(_variants())
+    outcomes: dict[tuple[str, int], RunOutcome] = {}
+    total = len(seeds) * len(VARIANTS)
     with Runner(out_dir, total, "table5", scans=scans, show_progress=show_progress) as runner:
         for seed in seeds:
-            for tag, rule, nested in _variants():
-                tap = NestedTap() if tag == "replace" else None
-                out = runner.run_case(
+            for tag, rule, nested in VARIANTS:
+                tap = NestedTap() if tag == VARIANTS[0][0] else None
+                outcomes[(tag, seed)] = runner.run_case(
                     SCENARIO,
                     tag,
                     seed,
                     observe=tap,
                     mapper={"update_rule": rule, "nested": nested, "warm_start": False},
                 )
-                outcomes[(tag, seed)] = out
                 if tap is not None:
                     taps[seed] = tap
-                    mism += tap.mismatches(out.record.scans)
 
     seed0 = seeds[0]
-    tap0, run0 = taps[seed0], outcomes[("replace", seed0)]
+    tap0, run0 = taps[seed0], outcomes[(VARIANTS[0][0], seed0)]
     pick = tap0.chosen()
-    figures = _figures(out_dir / "figures", tap0, pick, run0.world)
+    shown = tap0.models.get(pick.scan_id) if pick is not None else None
+    figures = _figures(out_dir / "figures", tap0, pick, world=run0.world)
     tables = [_main_table(pick), _seeds_table(taps), _truth_table(outcomes, seeds)]
     meta = {
         "scenario": SCENARIO,
         "seeds": list(seeds),
         "scans": run0.scenario.scans,
-        "mismatched_scans": mism,
         "figure_seed": seed0,
         "chosen_scan": None if pick is None else pick.scan_id,
         "chosen_adopted": None if pick is None else pick.adopted,
@@ -111,59 +101,54 @@ def run_table5(
             str(s): max((x.bic_improvement for x in t.scans if x.tried), default=None)
             for s, t in taps.items()
         },
-        "chosen_gamma_change": _gamma_change(tap0, pick),
+        "chosen_gamma_change": None if shown is None else change_stats(shown),
+        "chosen_window": None
+        if shown is None or pick is None
+        else window_shape(shown, _platform(run0.record, pick.scan_id), _along_track(run0.world)[1]),
         "per_scan": [vars(s) | {"bic_improvement": s.bic_improvement} for s in tap0.scans],
     }
-    return ExperimentResult("table5", out_dir, tables, figures, meta)
+    return ExperimentResult(name="table5", out_dir=out_dir, tables=tables, figures=figures, meta=meta)
 
 
-def _gamma_change(tap: NestedTap, pick: NestedScan | None) -> dict[str, float | None] | None:
-    """Per-point Δγ_max (nested − global) on the chosen scan's window: mean, % up/down, correlation with z."""
-    if pick is None or pick.scan_id not in tap.models:
-        return None
-    return _change_stats(tap.models[pick.scan_id][0], _delta_gamma(tap, pick))
+def _along_track(world: World) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Start and unit direction (east, north) of the flight, map frame metres."""
+    fl = world.terrain.flight
+    if fl is None:  # build_world refuses such a scenario; this only narrows the type
+        raise ScenarioError("the Table 5 scenario has no flight")
+    return fl.start_xy, fl.direction
 
 
-def _change_stats(x: NDArray[np.float64], dg: NDArray[np.float64]) -> dict[str, float | None]:
-    """Mean of the per-point ``dg``, % of points up/down by over 0.001, correlation of z and the moves."""
-    moved = np.abs(dg) > 1e-3
-    corr = float(np.corrcoef(x[moved, 2], dg[moved])[0, 1]) if moved.sum() > 2 else None
-    return {
-        "mean": float(dg.mean()),
-        "pct_up": float(100 * np.mean(dg > 1e-3)),
-        "pct_down": float(100 * np.mean(dg < -1e-3)),
-        "corr_z_moved": corr,
-    }
-
-
-def _delta_gamma(tap: NestedTap, pick: NestedScan) -> NDArray[np.float64]:
-    """Per-point γ_max of the nested candidate minus the global model's on the chosen scan's window."""
-    x, g, cand, _ = tap.models[pick.scan_id]
-    return cand.gamma_max(x) - g.gamma_max(x)
+def _platform(record: RunRecord, scan_id: int) -> tuple[float, float, float]:
+    """The aircraft's map-frame position (metres) when it took scan ``scan_id``."""
+    return next(s.platform_xyz for s in record.scans if s.scan_id == scan_id)
 
 
 def _main_table(pick: NestedScan | None) -> Table:
     pg, pn = TABLE5["global"], TABLE5["nested"]
     if pick is None:
-        rows = [{"quantity": q} for q in ("scan_id", "k", "mean_gamma", "min_gamma", "bic")]
+        quantities = ("scan_id", "k", "mean_gamma", "min_gamma", "bic")
+        rows: list[dict[str, Any]] = [{"quantity": q} for q in quantities]
         return Table(
-            "table5",
-            "Table 5: global vs nested GMM",
-            rows,
-            ["quantity"],
-            [[r["quantity"]] for r in rows],
-            "no scan had a GMM",
+            name="table5",
+            title="Table 5: global vs nested GMM",
+            rows=rows,
+            headers=["quantity"],
+            cells=[[r["quantity"]] for r in rows],
+            note="no scan had a GMM",
         )
-    ours = {
+    ours: dict[str, tuple[float, float]] = {
         "scan_id": (pick.scan_id, pick.scan_id),
         "k": (pick.k_global, pick.k_nested),
         "mean_gamma": (pick.gamma_mean_global, pick.gamma_mean_nested),
         "min_gamma": (pick.gamma_min_global, pick.gamma_min_nested),
         "bic": (pick.bic_global, pick.bic_nested),
     }
-    paper = {
-        "scan_id": (TABLE5["scan_id"],) * 2,
-        **{k: (pg[k], pn[k]) for k in ("k", "mean_gamma", "min_gamma", "bic")},
+    paper: dict[str, tuple[float, float]] = {
+        "scan_id": (TABLE5["scan_id"], TABLE5["scan_id"]),
+        "k": (pg["k"], pn["k"]),
+        "mean_gamma": (pg["mean_gamma"], pn["mean_gamma"]),
+        "min_gamma": (pg["min_gamma"], pn["min_gamma"]),
+        "bic": (pg["bic"], pn["bic"]),
     }
     names = {
         "scan_id": "Scan ID",
@@ -193,12 +178,12 @@ def _main_table(pick: NestedScan | None) -> Table:
         f"({pick.n_window}); our BIC is on map-frame metres, the paper's scale is not stated."
     )
     return Table(
-        "table5",
-        "Table 5: global vs nested GMM on the scan where nesting matters most",
-        rows,
-        ["", "global (ours)", "nested (ours)", "global (paper)", "nested (paper)"],
-        cells,
-        note,
+        name="table5",
+        title="Table 5: global vs nested GMM on the scan where nesting matters most",
+        rows=rows,
+        headers=["", "global (ours)", "nested (ours)", "global (paper)", "nested (paper)"],
+        cells=cells,
+        note=note,
     )
 
 
@@ -240,18 +225,19 @@ def _seeds_table(taps: dict[int, NestedTap]) -> Table:
             ]
         )
     return Table(
-        "table5_seeds",
-        "Table 5 over seeds: the chosen scan of each seed",
-        rows,
-        ["seed", "scans nested tried / adopted", "scan", "K", "mean γ_max", "min γ_max", "BIC improvement"],
-        cells,
+        name="table5_seeds",
+        title="Table 5 over seeds: the chosen scan of each seed",
+        rows=rows,
+        headers=["seed", "scans nested tried / adopted", "scan", "K", "mean γ_max", "min γ_max",
+                 "BIC improvement"],
+        cells=cells,
     )
 
 
-def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -> Table:
+def _truth_table(outcomes: dict[tuple[str, int], RunOutcome], seeds: tuple[int, ...]) -> Table:
     keys = [*CHANGE_KEYS, "nested_adopted_scans", *TRUTH_KEYS]
     rows, cells = [], []
-    for tag, rule, nested in _variants():
+    for tag, rule, nested in VARIANTS:
         row = seed_row({"rule": rule, "nested": nested}, [outcomes[(tag, s)].metrics for s in seeds], keys)
         rows.append(row)
         cells.append(
@@ -273,16 +259,16 @@ def _truth_table(outcomes: dict[tuple[str, int], Any], seeds: tuple[int, ...]) -
         *truth_headers(),
     ]
     return Table(
-        "table5_truth",
-        "Table 5 extension: nesting on/off against the truth (mean ± std over seeds)",
-        rows,
-        headers,
-        cells,
+        name="table5_truth",
+        title="Table 5 extension: nesting on/off against the truth (mean ± std over seeds)",
+        rows=rows,
+        headers=headers,
+        cells=cells,
     )
 
 
 # --------------------------------------------------------------------------------------------- figures
-def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, world: World) -> dict[str, Path]:
+def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, *, world: World) -> dict[str, Path]:
     sid = np.array([s.scan_id for s in tap.scans])
     tried = np.array([s.tried for s in tap.scans], dtype=bool)
     adopted = np.array([s.adopted for s in tap.scans], dtype=bool)
@@ -302,7 +288,7 @@ def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, world: Worl
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="lower left")
     out["Fig. 7: mean γ_max per scan, global vs nested candidate"] = save_figure(
-        fig, fig_dir / "fig07_mean_gamma.png"
+        fig, fig_dir / "fig07_mean_gamma.png", dpi=DPI
     )
 
     fig = new_figure(8.0, 3.8)
@@ -319,20 +305,20 @@ def _figures(fig_dir: Path, tap: NestedTap, pick: NestedScan | None, world: Worl
     ax.set_title("Fig. 8: BIC improvement of the nested candidate (scans where nesting was tried)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    out["Fig. 8: BIC improvement per scan"] = save_figure(fig, fig_dir / "fig08_bic_improvement.png")
+    out["Fig. 8: BIC improvement per scan"] = save_figure(fig, fig_dir / "fig08_bic_improvement.png", dpi=DPI)
 
     if pick is not None and pick.scan_id in tap.models:
-        out["Fig. 9: per-point γ_max change and its relation to elevation"] = _fig9(fig_dir, tap, pick)
+        m = tap.models[pick.scan_id]
+        out["Fig. 9: per-point γ_max change and its relation to elevation"] = _fig9(fig_dir, m, pick)
         out["Fig. 10: the global and nested clusterings of that scan's window"] = _fig10(
-            fig_dir, tap, pick, world
+            fig_dir, m, pick, world=world
         )
     return out
 
 
-def _fig9(fig_dir: Path, tap: NestedTap, pick: NestedScan) -> Path:
-    x = tap.models[pick.scan_id][0]
-    dg = _delta_gamma(tap, pick)
-    change = _change_stats(x, dg)
+def _fig9(fig_dir: Path, m: NestedModels, pick: NestedScan) -> Path:
+    x, dg = m.points, delta_gamma(m)
+    change = change_stats(m)
     fig = new_figure(10.0, 4.0)
     a, b = fig.subplots(1, 2)
     a.hist(dg, bins=40, color="tab:purple", alpha=0.8)
@@ -353,13 +339,12 @@ def _fig9(fig_dir: Path, tap: NestedTap, pick: NestedScan) -> Path:
     for axis in (a, b):
         axis.grid(True, alpha=0.3)
     fig.suptitle("Fig. 9: responsibility change from the nested refinement")
-    return save_figure(fig, fig_dir / "fig09_gamma_change.png")
+    return save_figure(fig, fig_dir / "fig09_gamma_change.png", dpi=DPI)
 
 
-def _fig10(fig_dir: Path, tap: NestedTap, pick: NestedScan, world: World) -> Path:
-    x, g, cand, colours = tap.models[pick.scan_id]
-    fl = world.terrain.flight
-    (x0, y0), (dx, dy) = fl.start_xy, fl.direction
+def _fig10(fig_dir: Path, m: NestedModels, pick: NestedScan, *, world: World) -> Path:
+    x, g, cand, colours = m.points, m.global_model, m.candidate, m.colours
+    (x0, y0), (dx, dy) = _along_track(world)
     along = ((x[:, 0] - x0) * dx + (x[:, 1] - y0) * dy) / 1e3
     fig = new_figure(11.0, 4.4)
     axes = fig.subplots(1, 2, sharey=True)
@@ -378,4 +363,4 @@ def _fig10(fig_dir: Path, tap: NestedTap, pick: NestedScan, world: World) -> Pat
         f"Fig. 10: clustering of scan {pick.scan_id}'s window (colour = component; an unsplit "
         "component keeps its colour)"
     )
-    return save_figure(fig, fig_dir / "fig10_clusterings.png")
+    return save_figure(fig, fig_dir / "fig10_clusterings.png", dpi=DPI)

@@ -14,29 +14,22 @@ average and maximum change, and the truth columns of metrics.json.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
-from terrain_mapping.experiments.common import (
-    CELL_CHANGE_KEYS,
-    DEFAULT_SEEDS,
-    TRUTH_KEYS,
-    ExperimentResult,
-    Runner,
-    Table,
-    change_cells,
-    fmt_seeds,
-    seed_row,
-    truth_cells,
-    truth_headers,
-)
+from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.experiments.paper import TABLE6
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner
+from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
+from terrain_mapping.experiments.tables import Table, change_cells, fmt_seeds, truth_cells, truth_headers
 
 __all__ = ["CASES", "run_table6"]
 
 SCENARIO = "rough_jacksboro"
 
 #: (case, radar uncertainty, tau_alt m, rules run)
-CASES: tuple[tuple[str, bool, float, tuple[str, ...]], ...] = (
+CASES: tuple[tuple[str, bool, float, tuple[UpdateRule, ...]], ...] = (
     ("Case 1", True, 3.0, ("replace", "fuse")),
     ("Case 2", False, 3.0, ("replace", "fuse")),
     ("Case 3", False, 1.0, ("replace",)),
@@ -78,7 +71,7 @@ def run_table6(
                     ms.append(out.values())
                 lead = {"case": case, "uncertainty": unc, "tau_alt_m": tau, "rule": rule}
                 row = seed_row(lead, ms, _KEYS)
-                p = paper[case] if rule == "replace" else {}
+                p: Mapping[str, Any] = paper[case] if rule == "replace" else {}
                 row |= {
                     "paper_updated_grids": p.get("updated_grids"),
                     "paper_avg_change_m": p.get("avg_change_m"),
@@ -93,7 +86,10 @@ def run_table6(
                         cond,
                         rule,
                         *change_cells(
-                            row, p.get("updated_grids"), p.get("avg_change_m"), p.get("max_change_m")
+                            row,
+                            paper_updates=p.get("updated_grids"),
+                            paper_mean=p.get("avg_change_m"),
+                            paper_max=p.get("max_change_m"),
                         ),
                         *truth_cells(row),
                     ]
@@ -118,7 +114,12 @@ def run_table6(
         "τ_alt, so Case 3 is not repeated for it."
     )
     table = Table(
-        "table6", "Table 6: mapping performance according to uncertainty", rows, headers, cells, note
+        name="table6",
+        title="Table 6: mapping performance according to uncertainty",
+        rows=rows,
+        headers=headers,
+        cells=cells,
+        note=note,
     )
     meta = {"scenario": SCENARIO, "seeds": list(seeds), "scans": n_scans}
-    return ExperimentResult("table6", out_dir, [table], {}, meta)
+    return ExperimentResult(name="table6", out_dir=out_dir, tables=[table], meta=meta)

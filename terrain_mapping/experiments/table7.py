@@ -19,27 +19,15 @@ from typing import Any
 
 import matplotlib
 import numpy as np
+from numpy.typing import NDArray
 
-from terrain_mapping.experiments.common import (
-    CHANGE_KEYS,
-    DEFAULT_SEEDS,
-    TRUTH_KEYS,
-    ExperimentResult,
-    Runner,
-    RunOutcome,
-    Table,
-    fmt,
-    fmt_pm,
-    fmt_seeds,
-    new_figure,
-    save_figure,
-    seed_row,
-    seed_stats,
-    truth_cells,
-    truth_headers,
-)
+from terrain_mapping.app.figures import new_figure, save_figure
+from terrain_mapping.core.modes import UpdateRule
+from terrain_mapping.domain.roughness import rms_roughness
 from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
-from terrain_mapping.roughness import rms_roughness
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
+from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row, seed_stats
+from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, fmt_seeds, truth_cells, truth_headers
 
 __all__ = ["TERRAINS", "run_table7"]
 
@@ -50,7 +38,8 @@ TERRAINS: tuple[tuple[str, str, str | None, bool], ...] = (
     ("synthetic smooth", "synthetic_smooth", "smooth", True),
     ("Jacksboro (real, rough)", "rough_jacksboro", None, False),
 )
-RULES = ("replace", "fuse")
+RULES: tuple[UpdateRule, ...] = ("replace", "fuse")
+DPI = 110
 _TRUTH = (*CHANGE_KEYS, *TRUTH_KEYS)
 
 
@@ -78,29 +67,40 @@ def run_table7(
                         terrain = runner.terrain(out.scenario)[0]
                         sigma_t.setdefault(name, []).append(rms_roughness(terrain.dem))
                         post_step.setdefault(name, []).append(_post_step(terrain.preload))
-    t7, t8 = _k_tables(runs, sigma_t, post_step, seeds)
+    t7, t8 = _k_tables(runs, sigma_t, post_step, seeds=seeds)
     truth = _truth_table(runs)
     figures = {"Fig. 11: mean γ_max per scan across terrain types": _fig11(out_dir / "figures", runs)}
     n_scans = runs[(TERRAINS[0][0], RULES[0])][0].scenario.scans
-    meta = {"seeds": list(seeds), "scans": n_scans, "terrains": [t[1] for t in TERRAINS]}
-    return ExperimentResult("table7", out_dir, [t7, t8, truth], figures, meta)
+    meta = {
+        "seeds": list(seeds),
+        "scans": n_scans,
+        "terrains": [t[1] for t in TERRAINS],
+        # the window the global sweep's BIC is computed on, mean points per scan (rule replace)
+        "points_window_mean": {
+            name: float(np.mean([o.values()["points_window_mean"] for o in runs[(name, RULES[0])]]))
+            for name, *_ in TERRAINS
+        },
+    }
+    return ExperimentResult(
+        name="table7", out_dir=out_dir, tables=[t7, t8, truth], figures=figures, meta=meta
+    )
 
 
-def _post_step(preload: np.ndarray) -> float:
+def _post_step(preload: NDArray[np.floating]) -> float:
     """Median |Δz| between neighbouring posts of the map, metres: how much the terrain varies in a cell."""
     p = np.asarray(preload, dtype=np.float64)
     d = np.concatenate([np.abs(np.diff(p, axis=0)).ravel(), np.abs(np.diff(p, axis=1)).ravel()])
     return float(np.nanmedian(d))
 
 
-def _scan_arrays(outs: list[RunOutcome]) -> tuple[np.ndarray, np.ndarray]:
-    """Final and global K of every scan with a model, pooled over the runs."""
+def _scan_arrays(outs: list[RunOutcome]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Final and global K of every scan with a model, pooled over the runs; two arrays of shape (scans,)."""
     kf, kg = [], []
     for o in outs:
         for s in o.record.scans:
-            if int(s.stats["k_final"]) > 0:
-                kf.append(int(s.stats["k_final"]))
-                kg.append(int(s.stats["k_global"]))
+            if int(s.stats.k_final) > 0:
+                kf.append(int(s.stats.k_final))
+                kg.append(int(s.stats.k_global))
     return np.array(kf, dtype=np.int64), np.array(kg, dtype=np.int64)
 
 
@@ -108,6 +108,7 @@ def _k_tables(
     runs: dict[tuple[str, str], list[RunOutcome]],
     sigma_t: dict[str, list[float]],
     post_step: dict[str, list[float]],
+    *,
     seeds: tuple[int, ...],
 ) -> tuple[Table, Table]:
     rows7, cells7, rows8, cells8 = [], [], [], []
@@ -116,16 +117,16 @@ def _k_tables(
         outs = runs[(name, "replace")]
         kf, kg = _scan_arrays(outs)
         k_max = outs[0].scenario.mapper.k_max
-        per_seed = [
-            float(np.mean(_scan_arrays([o])[0])) if _scan_arrays([o])[0].size else float("nan") for o in outs
-        ]
+        seed_k = [_scan_arrays([o])[0] for o in outs]
+        per_seed = [float(np.mean(k)) if k.size else float("nan") for k in seed_k]
         st = seed_stats(
             [o.metrics for o in outs],
             ["scans_resp_ge_085_pct", "nested_adopted_scans", "mean_responsibility"],
         )
+        region = TERRAIN_REGIONS.get(cls or "", "")
         row: dict[str, Any] = {
             "terrain": name,
-            "paper_region": TERRAIN_REGIONS.get(cls or "", ""),
+            "paper_region": region,
             "n_seeds": len(outs),
             "sigma_t_median_m": float(np.mean(sigma_t[name])),
             "post_step_median_m": float(np.mean(post_step[name])),
@@ -172,7 +173,7 @@ def _k_tables(
         cells8.append([name, *(f"{dist.get(k, 0.0):.0f} %" for k in range(2, 8)), f"{ge8:.0f} %"])
         if p8:
             cells8.append(
-                [f"  paper: {TERRAIN_REGIONS[cls]}", *(f"{p8.get(k, 0.0):.0f} %" for k in range(2, 8)), "—"]
+                [f"  paper: {region}", *(f"{p8.get(k, 0.0):.0f} %" for k in range(2, 8)), "—"]
             )
     h7 = [
         "terrain",
@@ -191,21 +192,21 @@ def _k_tables(
         "nested adopted scans",
     ]
     t7 = Table(
-        "table7",
-        "Table 7: average GMM components and high-responsibility scans (rule replace)",
-        rows7,
-        h7,
-        cells7,
-        f"Seeds {fmt_seeds(seeds)}; synthetic rows: one terrain realisation per seed. K = final model's "
+        name="table7",
+        title="Table 7: average GMM components and high-responsibility scans (rule replace)",
+        rows=rows7,
+        headers=h7,
+        cells=cells7,
+        note=f"Seeds {fmt_seeds(seeds)}; synthetic rows: one terrain realisation per seed. K = final model's "
         "(after nesting); avg K and K std pooled over all scans of all seeds.",
     )
     t8 = Table(
-        "table8",
-        "Table 8: distribution of the selected (final) K, % of scans",
-        rows8,
-        ["terrain", *(f"K = {k}" for k in range(2, 8)), "K ≥ 8"],
-        cells8,
-        "The CSV holds every K observed (nesting can give K > 7).",
+        name="table8",
+        title="Table 8: distribution of the selected (final) K, % of scans",
+        rows=rows8,
+        headers=["terrain", *(f"K = {k}" for k in range(2, 8)), "K ≥ 8"],
+        cells=cells8,
+        note="The CSV holds every K observed (nesting can give K > 7).",
     )
     return t7, t8
 
@@ -221,11 +222,11 @@ def _truth_table(runs: dict[tuple[str, str], list[RunOutcome]]) -> Table:
             )
     headers = ["terrain", "rule", "updates", "mean change (m)", *truth_headers()]
     return Table(
-        "table7_truth",
-        "Table 7 extension: accuracy against the truth per terrain (mean ± std over seeds)",
-        rows,
-        headers,
-        cells,
+        name="table7_truth",
+        title="Table 7 extension: accuracy against the truth per terrain (mean ± std over seeds)",
+        rows=rows,
+        headers=headers,
+        cells=cells,
     )
 
 
@@ -235,9 +236,9 @@ def _fig11(fig_dir: Path, runs: dict[tuple[str, str], list[RunOutcome]]) -> Path
     colours = matplotlib.colormaps["tab10"]
     for i, (name, *_) in enumerate(TERRAINS):
         for j, o in enumerate(runs[(name, "replace")]):
-            recs = o.record.scan_records()
+            recs = o.record.scans
             sid = np.array([r.scan_id for r in recs])
-            g = np.array([r.mean_gamma_max for r in recs])
+            g = np.array([r.stats.mean_gamma_or_nan for r in recs])
             ax.plot(
                 sid,
                 g,
@@ -252,4 +253,4 @@ def _fig11(fig_dir: Path, runs: dict[tuple[str, str], list[RunOutcome]]) -> Path
     ax.set_title("Fig. 11: mean responsibility across terrain types (seed 0 bold, other seeds thin)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="lower left", ncol=3)
-    return save_figure(fig, fig_dir / "fig11_mean_gamma_terrains.png")
+    return save_figure(fig, fig_dir / "fig11_mean_gamma_terrains.png", dpi=DPI)

@@ -17,36 +17,35 @@ method commands changes what its radar sees, as in the paper. Runtime is the map
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, Literal
 
 import matplotlib
 import numpy as np
 
-from terrain_mapping.experiments.common import (
-    CELL_CHANGE_KEYS,
-    DEFAULT_SEEDS,
-    TRUTH_KEYS,
-    ExperimentResult,
-    Runner,
-    RunOutcome,
+from terrain_mapping.app.figures import new_figure, save_figure
+from terrain_mapping.experiments.paper import TABLE9
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
+from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
+from terrain_mapping.experiments.tables import (
     Table,
     change_cells,
     fmt,
     fmt_pm,
     fmt_seeds,
-    new_figure,
-    save_figure,
-    seed_row,
     truth_cells,
     truth_headers,
 )
-from terrain_mapping.experiments.paper import TABLE9
 
 __all__ = ["METHODS", "run_table9"]
 
 SCENARIO = "rough_jacksboro"
+DPI = 110
+
+#: The scan controller's azimuth policies (``controller.policy``).
+AzimuthPolicy = Literal["responsibility", "update_count"]
 
 #: (row name, tag, mapper overrides, controller policy, paper row)
-METHODS: tuple[tuple[str, str, dict[str, str], str, str | None], ...] = (
+METHODS: tuple[tuple[str, str, dict[str, str], AzimuthPolicy, str | None], ...] = (
     (
         "Proposed (gmm, replace)",
         "gmm-replace",
@@ -93,7 +92,12 @@ def run_table9(
         cells.append(
             [
                 name,
-                *change_cells(row, p.get("total_updates"), p.get("mean_change_m"), p.get("max_change_m")),
+                *change_cells(
+                    row,
+                    paper_updates=p.get("total_updates"),
+                    paper_mean=p.get("mean_change_m"),
+                    paper_max=p.get("max_change_m"),
+                ),
                 fmt_pm(row, "runtime_ms_mean", 1),
                 fmt(1e3 * p["runtime_s"], 1) if p else "n/a",
                 *truth_cells(row),
@@ -117,14 +121,36 @@ def run_table9(
         f"Uncertainty off, τ_alt = 1 m; mean ± std over seeds {fmt_seeds(seeds)}, {n_scans} scans "
         "per run. Runtime: mapper compute per scan on this machine (the paper's in ms for comparison)."
     )
-    table = Table("table9", "Table 9: comparison of methods", rows, headers, cells, note)
+    table = Table(
+        name="table9",
+        title="Table 9: comparison of methods",
+        rows=rows,
+        headers=headers,
+        cells=cells,
+        note=note,
+    )
     figures = {
         "Fig. 12: updated grids and azimuth command per scan for each method": _fig12(
             out_dir / "figures", runs
         )
     }
-    meta = {"scenario": SCENARIO, "seeds": list(seeds), "scans": n_scans}
-    return ExperimentResult("table9", out_dir, [table], figures, meta)
+    meta = {
+        "scenario": SCENARIO,
+        "seeds": list(seeds),
+        "scans": n_scans,
+        "first_seed_scans": {tag: _scan_series(outs[0]) for tag, outs in runs.items()},
+    }
+    return ExperimentResult(name="table9", out_dir=out_dir, tables=[table], figures=figures, meta=meta)
+
+
+def _scan_series(run: RunOutcome) -> dict[str, list[Any]]:
+    """Per-scan azimuth limit (deg), updated cells and mean γ_max (None where invalid) of one run."""
+    scans = run.record.scans
+    return {
+        "azimuth_limit_deg": [s.azimuth_limit_deg for s in scans],
+        "cells_updated": [s.stats.cells_updated for s in scans],
+        "mean_gamma": [s.stats.gamma_max_mean if s.stats.gamma_valid else None for s in scans],
+    }
 
 
 def _fig12(fig_dir: Path, runs: dict[str, list[RunOutcome]]) -> Path:
@@ -134,7 +160,7 @@ def _fig12(fig_dir: Path, runs: dict[str, list[RunOutcome]]) -> Path:
     for i, (name, tag, *_) in enumerate(METHODS):
         recs = runs[tag][0].record.scans
         sid = np.array([s.scan_id for s in recs])
-        a.plot(sid, [s.stats["cells_updated"] for s in recs], color=colours(i), lw=1.3, label=name)
+        a.plot(sid, [s.stats.cells_updated for s in recs], color=colours(i), lw=1.3, label=name)
         b.step(
             sid,
             [s.azimuth_limit_deg + 0.04 * (i - 1.5) for s in recs],
@@ -153,4 +179,4 @@ def _fig12(fig_dir: Path, runs: dict[str, list[RunOutcome]]) -> Path:
     for axis in (a, b):
         axis.grid(True, alpha=0.3)
     fig.suptitle("Fig. 12: methods compared, seed 0 (uncertainty off, τ_alt = 1 m)")
-    return save_figure(fig, fig_dir / "fig12_methods.png")
+    return save_figure(fig, fig_dir / "fig12_methods.png", dpi=DPI)

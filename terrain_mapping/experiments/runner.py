@@ -1,0 +1,325 @@
+"""Running an experiment: its scenarios, the runs with a cache of built terrains, and writing its result.
+
+An experiment is a set of closed-loop runs (:func:`terrain_mapping.app.closed_loop.run_closed_loop`, the pure
+Python loop of the three cores) over the scenarios of ``config/experiments/*.yaml`` with per-case
+overrides, repeated over seeds. Every run writes its ``metrics.json`` (the keys of DESIGN §9) and its
+resolved ``scenario.yaml`` under ``DIR/runs/<label>/``; the experiment writes its tables as CSV and
+Markdown, its figures under ``DIR/figures/`` and everything it reports in ``DIR/summary.json`` (what
+:mod:`terrain_mapping.experiments.results_doc` turns into ``docs/results.md``).
+
+Seeds. ``scenario_for(..., seed=s)`` sets the top-level ``seed`` *and* the radar's and mapper's seeds
+(``Scenario.with_overrides(seed=...)`` alone would not reseed them: the resolved sections already carry
+an explicit seed). For synthetic terrain, ``terrain_seed=True`` also makes ``s`` the terrain realisation.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
+from terrain_mapping.app.closed_loop import World, build_world, run_closed_loop
+from terrain_mapping.app.metrics import compute_metrics, write_metrics
+from terrain_mapping.app.progress import ProgressBar
+from terrain_mapping.app.run_record import RunRecord
+from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, scenario_from_mapping
+from terrain_mapping.domain.errors import ScenarioError
+from terrain_mapping.experiments.tables import Table
+
+__all__ = [
+    "EXPERIMENT_CONFIG_DIR",
+    "DEFAULT_SEEDS",
+    "ExperimentResult",
+    "RunOutcome",
+    "Runner",
+    "scenario_for",
+]
+
+log = logging.getLogger(__name__)
+
+EXPERIMENT_CONFIG_DIR = DEFAULT_CONFIG_DIR / "experiments"
+DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
+
+
+def _deep_update(base: dict[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    """Merge ``changes`` into ``base`` key by key (nested mappings merged, anything else replaced)."""
+    for key, value in changes.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
+            _deep_update(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
+
+
+def scenario_for(
+    name: str,
+    *,
+    seed: int,
+    scans: int | None = None,
+    terrain_seed: bool = False,
+    label: str | None = None,
+    **sections: Mapping[str, Any],
+) -> Scenario:
+    """The scenario ``config/experiments/<name>.yaml`` with ``sections`` merged in and ``seed`` applied.
+
+    Parameters
+    ----------
+    name : str
+        File stem in ``config/experiments/``.
+    seed : int
+        Seeds the radar errors and the mapper's EM initialisation (and the terrain with ``terrain_seed``).
+    scans : int, optional
+        Number of scans (default: the file's, 100).
+    terrain_seed : bool
+        Also use ``seed`` as ``terrain.seed`` (synthetic terrains: a new realisation per seed).
+    label : str, optional
+        The scenario's ``name`` (default: the file's).
+    **sections
+        Section mappings merged key by key, e.g. ``radar={"uncertainty": False}``.
+
+    Raises
+    ------
+    ScenarioError
+        No such scenario file, or the merged scenario is invalid.
+    """
+    path = EXPERIMENT_CONFIG_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ScenarioError(f"experiment scenario {path} does not exist")
+    data = yaml.safe_load(path.read_text())
+    data = _deep_update(copy.deepcopy(data), sections)
+    data["seed"] = int(seed)
+    data.setdefault("radar", {})["seed"] = int(seed)
+    data.setdefault("mapper", {})["seed"] = int(seed)
+    if terrain_seed:
+        data["terrain"]["seed"] = int(seed)
+    if scans is not None:
+        data["scans"] = int(scans)
+    if label is not None:
+        data["name"] = label
+    return scenario_from_mapping(data, where=str(path))
+
+
+@dataclass
+class RunOutcome:
+    """One finished run: its scenario, record, metrics (metrics.json) and the world it ran in.
+
+    ``wall_s`` is the run's wall-clock time, seconds (closed loop only, scoring excluded).
+    """
+
+    label: str
+    scenario: Scenario
+    record: RunRecord
+    metrics: dict[str, Any]
+    world: World
+    wall_s: float
+
+    def values(self) -> dict[str, Any]:
+        """metrics.json plus ``distinct_cells`` (cells updated at least once), the mean radar points per scan
+        (``points_raw_mean``, ``points_filtered_mean``, ``points_window_mean``) and ``wall_s`` of the run."""
+        rows, cols, _, _ = self.record.all_updates()
+        cells = int(np.unique(rows * self.record.shape[1] + cols).size) if rows.size else 0
+        pts = {
+            f"{k}_mean": float(np.mean([getattr(s.stats, k) for s in self.record.scans]))
+            if self.record.scans
+            else None
+            for k in ("points_raw", "points_filtered", "points_window")
+        }
+        return {**self.metrics, "distinct_cells": cells, **pts, "wall_s": self.wall_s}
+
+
+class Runner:
+    """Runs scenarios with a cache of built terrains (a terrain is built once per terrain + flight).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The experiment directory; each run writes ``runs/<label>/metrics.json`` and ``scenario.yaml``.
+    total_runs : int
+        For the progress bar over the runs.
+    label : str
+        Progress bar label; also the prefix of the scenario names :meth:`run_case` gives.
+    scans : int, optional
+        Scans per run for :meth:`run_case` (default: the scenario files').
+    show_progress : bool
+        Draw the bar (stderr).
+
+    A context manager: leaving the ``with`` block closes the progress bar.
+    """
+
+    def __init__(
+        self,
+        out_dir: Path,
+        total_runs: int,
+        label: str,
+        *,
+        scans: int | None = None,
+        show_progress: bool = True,
+    ) -> None:
+        self.out_dir = Path(out_dir)
+        self.label = label
+        self.scans = scans
+        self._terrains: dict[str, tuple[ScenarioTerrain, NDArray[np.float32]]] = {}
+        self._bar = ProgressBar(f"{label} runs", total_runs) if show_progress else None
+        self.done = 0
+        self.total = total_runs
+
+    def terrain(self, scenario: Scenario) -> tuple[ScenarioTerrain, NDArray[np.float32]]:
+        """The (cached) terrain of ``scenario`` and its truth at the posts, shape (rows, cols), metres MSL."""
+        key = json.dumps({"terrain": scenario.terrain, "flight": scenario.flight}, sort_keys=True)
+        if key not in self._terrains:
+            terrain = build_scenario_terrain(scenario.terrain, scenario.flight)
+            self._terrains[key] = (terrain, terrain.truth.heights_at_posts(terrain.grid))
+        return self._terrains[key]
+
+    def run(
+        self,
+        label: str,
+        scenario: Scenario,
+        *,
+        observe: Callable[[World, int], None] | None = None,
+    ) -> RunOutcome:
+        """Run ``scenario`` in the closed loop, score it, write its metrics; returns the outcome.
+
+        ``observe(world, scan_index)``, if given, is called after each scan's mapper step (the loop's
+        progress hook), while ``world.mapper`` still holds that scan's window and ``last_nested``.
+        """
+        terrain, truth = self.terrain(scenario)
+        world = build_world(scenario, terrain)
+        hook = None
+        if observe is not None:
+
+            def hook(done: int, _total: int) -> None:
+                observe(world, done - 1)
+
+        t0 = time.perf_counter()
+        record = run_closed_loop(scenario, world, progress=hook)
+        wall = time.perf_counter() - t0
+        metrics = compute_metrics(record.metrics_input(terrain.preload, truth))
+        run_dir = self.out_dir / "runs" / label
+        write_metrics(run_dir / "metrics.json", metrics)
+        (run_dir / "scenario.yaml").write_text(scenario.to_yaml())
+        self.done += 1
+        if self._bar is not None:
+            self._bar(self.done, self.total)
+        log.info("run %s: %d updates in %.1f s", label, metrics["total_updates"], wall)
+        return RunOutcome(
+            label=label, scenario=scenario, record=record, metrics=metrics, world=world, wall_s=wall
+        )
+
+    def run_case(
+        self,
+        name: str,
+        tag: str,
+        seed: int,
+        *,
+        terrain_seed: bool = False,
+        observe: Callable[[World, int], None] | None = None,
+        **sections: Mapping[str, Any],
+    ) -> RunOutcome:
+        """Run :func:`scenario_for` ``(name, seed=seed, **sections)`` as ``runs/<tag>-seed<seed>``.
+
+        The scenario is named ``<label>-<tag>`` and has the runner's ``scans``; ``terrain_seed`` and
+        ``observe`` are those of :func:`scenario_for` and :meth:`run`.
+        """
+        sc = scenario_for(
+            name,
+            seed=seed,
+            scans=self.scans,
+            terrain_seed=terrain_seed,
+            label=f"{self.label}-{tag}",
+            **sections,
+        )
+        return self.run(f"{tag}-seed{seed}", sc, observe=observe)
+
+    def close(self) -> None:
+        """Close the progress bar (idempotent)."""
+        if self._bar is not None:
+            self._bar.close()
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class ExperimentResult:
+    """What an experiment produced; :meth:`write` puts it in its directory.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name (``table5`` …), the stem of ``<name>.md``.
+    out_dir : Path
+        The experiment directory.
+    tables : list of Table
+    figures : dict of str to Path
+        Figure caption → PNG under ``out_dir``.
+    meta : dict
+        Everything else the results document reads (JSON-serialisable; numpy scalars and arrays allowed).
+    """
+
+    name: str
+    out_dir: Path
+    tables: list[Table]
+    figures: dict[str, Path] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def write(self) -> None:
+        """``<table>.csv`` per table, ``<name>.md`` (all tables), ``summary.json``; prints the tables."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        for t in self.tables:
+            (self.out_dir / f"{t.name}.csv").write_text(t.csv_text())
+        md = [f"# {self.name}", ""]
+        for t in self.tables:
+            md += [t.markdown(), ""]
+        if self.figures:
+            md += ["Figures:", ""] + [
+                f"- `{p.relative_to(self.out_dir)}`: {k}" for k, p in self.figures.items()
+            ]
+        (self.out_dir / f"{self.name}.md").write_text("\n".join(md) + "\n")
+        summary = {
+            "name": self.name,
+            "meta": self.meta,
+            "tables": {
+                t.name: {
+                    "title": t.title,
+                    "rows": t.rows,
+                    "headers": t.headers,
+                    "cells": t.cells,
+                    "note": t.note,
+                }
+                for t in self.tables
+            },
+            "figures": {k: str(p.relative_to(self.out_dir)) for k, p in self.figures.items()},
+        }
+        (self.out_dir / "summary.json").write_text(
+            json.dumps(summary, indent=1, default=_json_default) + "\n"
+        )
+        for t in self.tables:
+            print(t.markdown(), end="\n\n")
+
+
+def _json_default(o: Any) -> Any:
+    """numpy scalars and arrays and paths as JSON; a non-finite numpy float as null."""
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o) if math.isfinite(float(o)) else None
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"cannot serialise {type(o).__name__}")
