@@ -32,8 +32,12 @@ terrain_mapper:
     mapper.cold_start_every: 12  # with warm_start, a cold sweep every this many scans (0 = never); allowed [0, inf]
     mapper.kmeans_k: 3  # k of the K-means baseline; allowed [1, 50]
     mapper.prior_sigma_m: 2.0  # fuse: 1-sigma error of the preloaded heights, metres; allowed (0, inf]
-    mapper.fuse_change_k: 3.0  # fuse: change test threshold in standard deviations; allowed (0, inf]
+    mapper.fuse_change_k: 3.0  # fuse (sigma_v): change test threshold in standard deviations; allowed (0, inf]
     mapper.fuse_min_reset_points: 2  # fuse: points of evidence a cell needs before a change resets it; allowed [1, 1000]
+    mapper.fuse_error_model: stated  # fuse: stated (a point's error at its post from sigma_v, sigma_h and the map's slope; gated evidence; a change test with a false-alarm budget per cell) or sigma_v (the rule before it); allowed one of stated, sigma_v
+    mapper.fuse_tau_gamma: 0.0  # fuse (stated): points need gamma_max above this to count; 0 takes every point, weighted by gamma (a hard gate selects points by height); allowed [0, 1]
+    mapper.fuse_gate_k: 3.0  # fuse (stated): a point disagrees with its cell beyond this many standard deviations; allowed (0, 100]
+    mapper.fuse_small_change_k: 4.0  # fuse (stated): a cell resets when its agreeing mean departs from its base by more than this many standard deviations; allowed (0, 100]
     mapper.fuse_slope_correction: true  # fuse: move each point's height to its post along the preloaded map's local slope (needs a fractional cell lookup); allowed true or false
     mapper.z_min_m: -500.0  # lowest plausible point height, metres MSL (Dead Sea -430 m); allowed [-12000, 10000]
     mapper.z_max_m: 9000.0  # highest plausible point height, metres MSL (Everest 8849 m); allowed [-12000, 100000]

@@ -212,14 +212,14 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The experiments' names (``terrain_mapping.experiments.EXPERIMENTS``, which a test keeps equal): spelled
+#: out here so that ``--help`` does not import the experiments.
+EXPERIMENT_NAMES = ("table5", "table6", "table7", "table9", "fuse")
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
-    try:
-        from terrain_mapping.experiments import run_experiment
-    except ImportError as exc:
-        raise TerrainMappingError(
-            "the paper's experiments (table5, table6, table7, table9) are not implemented yet; "
-            "see the README's status table"
-        ) from exc
+    from terrain_mapping.experiments import run_experiment
+
     run_experiment(args.name, Path(args.out))
     return 0
 
@@ -273,8 +273,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_sets(p)
     p.set_defaults(func=_cmd_replay)
 
-    p = sub.add_parser("experiment", help="the paper's experiments: table5, table6, table7, table9")
-    p.add_argument("name", choices=("table5", "table6", "table7", "table9"))
+    p = sub.add_parser(
+        "experiment", help="the paper's experiments table5, table6, table7, table9; and fuse (ours)"
+    )
+    p.add_argument("name", choices=EXPERIMENT_NAMES)
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=_cmd_experiment)
     return parser

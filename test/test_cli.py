@@ -150,3 +150,10 @@ def test_the_console_script_exits_2_with_one_line_on_a_missing_config(tmp_path):
     assert proc.stderr.strip().splitlines() == [
         f"terrain-mapping: error: scenario file {tmp_path / 'missing.yaml'} does not exist"
     ]
+
+
+def test_the_cli_offers_exactly_the_experiments_that_exist():
+    from terrain_mapping.cli import EXPERIMENT_NAMES
+    from terrain_mapping.experiments import EXPERIMENTS
+
+    assert EXPERIMENT_NAMES == EXPERIMENTS

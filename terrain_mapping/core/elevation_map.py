@@ -16,26 +16,13 @@ Rule ``replace`` (paper §2.1.3): a point qualifies when ``|z - z_cell| > tau_al
 highest γ_max wins (ties: the first in input order) and its z replaces the cell. A no-data cell counts
 as infinitely different. Only the map as it was before the scan is compared against.
 
-Rule ``fuse`` (ours). A point with ``γ_max > tau_gamma`` is a measurement of the cell with variance
-``σ_v² / γ_max`` (low confidence inflates it), i.e. weight ``w = γ_max / σ_v²``. Each cell keeps a *base*
-(the preload, or the value it was last reset to) with variance ``v_b``, and the information-form sum of
-the radar evidence since then (``W = Σ w``, ``S = Σ w z``), giving the radar estimate ``m = S / W`` with
-variance ``1 / W``. After adding a scan's points:
+Rule ``fuse`` (ours), :meth:`ElevationMap.apply_fuse`: each point is a measurement of its post with the
+variance its error model gives it there (σ_v, σ_h on the map's slope, γ); a cell keeps its base and the
+evidence since, tests for a change with a false-alarm budget per cell, resets on a change and otherwise
+fuses. The model, the tests and their rates are in :mod:`terrain_mapping.core.fuse`.
 
-- change test: ``|m - base| > change_k * sqrt(v_b + 1 / W)`` (or the base is no data), on at least
-  ``min_reset_points`` points of evidence, means the terrain CHANGED: the cell is reset to the radar,
-  ``z = m``, ``variance = 1 / W``, and that becomes the new base (evidence cleared), so the stale
-  preload no longer pulls the estimate back;
-- a change detected on fewer points is held: the cell is not written this scan and the evidence keeps
-  accumulating, so a single outlier with a high γ cannot move the cell by tens of metres;
-- otherwise it AGREES: the cell is the Kalman (inverse-variance) fusion of base and evidence,
-  ``z = (base / v_b + S) / (1 / v_b + W)``, ``variance = 1 / (1 / v_b + W)``.
-
-Why it works: accumulating the evidence over scans shrinks ``1 / W``, so a real change of a few metres is
-detected after enough points instead of being averaged away, and once detected it is replaced, not
-blended. An unchanged cell only moves by the Kalman gain ``W / (1 / v_b + W)`` towards an unbiased
-radar mean, so it ends no worse than the preload when the prior variance is honest; single noisy points
-(σ_v up to 17 m) cannot flip it as they do under ``replace``.
+:meth:`ElevationMap.apply_fuse_sigma_v` is the same rule before that model (weights ``γ / σ_v²``, one
+``change_k``-σ test per look), kept so the experiments can show what the model changed.
 
 The map never receives NaN or inf: non-finite or out-of-grid inputs are dropped before any write.
 """
@@ -48,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from terrain_mapping.core.fuse import FuseEvidence
 from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = ["MapInputError", "MapUpdates", "ElevationMap"]
@@ -124,6 +112,13 @@ class ElevationMap:
         self._base_var: NDArray[np.float32] = np.empty(0, dtype=np.float32)
         self._acc_w: NDArray[np.float64] = np.empty(0)
         self._acc_wz: NDArray[np.float64] = np.empty(0)
+        self._acc_n: NDArray[np.int32] = np.empty(0, dtype=np.int32)
+        self._evidence: FuseEvidence | None = None
+
+    @property
+    def fuse_evidence(self) -> FuseEvidence | None:
+        """The ``fuse`` rule's per-cell state and its counters (None until the rule is first applied)."""
+        return self._evidence
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -212,9 +207,46 @@ class ElevationMap:
         return self._write(scan_id, lin[q][order], new=vv[q][order], gamma=np.full(order.shape[0], np.nan))
 
     def apply_fuse(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
-                   sigma_v: object, tau_gamma: float = 0.8, change_k: float = 3.0,
-                   min_reset_points: int = 1) -> MapUpdates:
-        """Our rule: change test against the cell's variance, then reset or Kalman fusion.
+                   sigma: object, tau_gamma: float = 0.8, gate_k: float = 3.0,
+                   change_k: float = 4.0, min_reset_points: int = 2) -> MapUpdates:
+        """Our rule under its stated error model (:mod:`terrain_mapping.core.fuse`).
+
+        Parameters
+        ----------
+        scan_id : int
+            Id written into ``last_update_scan``.
+        rows, cols, z, gamma : array_like, shape (N,)
+            As :meth:`apply_replace`; ``z`` is each point's height carried to its post.
+        sigma : array_like, shape (N,)
+            Each point's vertical 1-σ at its post, metres (> 0); its variance is ``sigma² / γ``.
+        tau_gamma : float
+            Points need γ_max above this (strict) to count as evidence.
+        gate_k : float
+            A point disagrees with its cell beyond ``gate_k`` standard deviations.
+        change_k : float
+            The small-change test's threshold in standard deviations of ``m₀ − b``.
+        min_reset_points : int
+            Points a reset needs (disagreeing ones from at least two scans for a large change).
+        """
+        lin, (zz, gg, ss) = self._clean(rows, cols, (z, gamma, sigma))
+        q = (gg > tau_gamma) & (ss > 0.0)
+        lin, zz, gg, ss = lin[q], zz[q], gg[q], ss[q]
+        if lin.size == 0:
+            return MapUpdates.empty()
+        if self._evidence is None:  # the fuse state is only allocated when the rule is used
+            self._evidence = FuseEvidence(self.elevation.reshape(-1).copy(), self.variance.reshape(-1).copy())
+        d = self._evidence.apply(scan_id, lin, z=zz, q=ss * ss / gg, gamma=gg, gate_k=gate_k,
+                                 change_k=change_k, min_reset_points=min_reset_points)
+        self.variance.reshape(-1)[d.cells] = d.variance.astype(np.float32)
+        return self._write(scan_id, d.cells, new=d.value, gamma=d.gamma)
+
+    def apply_fuse_sigma_v(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
+                           sigma_v: object, tau_gamma: float = 0.8, change_k: float = 3.0,
+                           min_reset_points: int = 1) -> MapUpdates:
+        """The ``fuse`` rule before its stated error model, kept to measure the change against.
+
+        Weights ``γ / σ_v²``, one change test per look of the accumulated mean against
+        ``change_k · sqrt(v_b + 1/W)``, a detected change held until ``min_reset_points`` points.
 
         Parameters
         ----------

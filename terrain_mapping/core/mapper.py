@@ -34,9 +34,17 @@ from numpy.typing import NDArray
 from terrain_mapping.core.baselines import averaging_update, kmeans_update
 from terrain_mapping.core.elevation_map import ElevationMap, MapUpdates
 from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
-from terrain_mapping.core.modes import METHODS, UPDATE_RULES, Method, UpdateRule
+from terrain_mapping.core.modes import (
+    FUSE_ERROR_MODELS,
+    METHODS,
+    UPDATE_RULES,
+    FuseErrorModel,
+    Method,
+    UpdateRule,
+)
 from terrain_mapping.core.nested import NestedConfig, NestedResult, refine_nested
 from terrain_mapping.core.point_filter import CellLookup, FilteredScan, FractionalLookup, PointFilter
+from terrain_mapping.core.post_projection import PostProjection
 from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
@@ -81,10 +89,22 @@ class MapperConfig:
     kmeans_k: int = param(3, "k of the K-means baseline", low=1, high=50)
     prior_sigma_m: float = param(2.0, "fuse: 1-sigma error of the preloaded heights, metres", low=0.0,
                                  low_exclusive=True)
-    fuse_change_k: float = param(3.0, "fuse: change test threshold in standard deviations", low=0.0,
+    fuse_change_k: float = param(3.0, "fuse (sigma_v): change test threshold in standard deviations", low=0.0,
                                  low_exclusive=True)
     fuse_min_reset_points: int = param(2, "fuse: points of evidence a cell needs before a change resets it",
                                        low=1, high=1000)
+    fuse_error_model: FuseErrorModel = param(
+        "stated", "fuse: stated (a point's error at its post from sigma_v, sigma_h and the map's slope; "
+        "gated evidence; a change test with a false-alarm budget per cell) or sigma_v (the rule before it)",
+        choices=FUSE_ERROR_MODELS)
+    fuse_tau_gamma: float = param(0.0, "fuse (stated): points need gamma_max above this to count; 0 takes "
+                                  "every point, weighted by gamma (a hard gate selects points by height)",
+                                  low=0.0, high=1.0)
+    fuse_gate_k: float = param(3.0, "fuse (stated): a point disagrees with its cell beyond this many "
+                               "standard deviations", low=0.0, low_exclusive=True, high=100.0)
+    fuse_small_change_k: float = param(4.0, "fuse (stated): a cell resets when its agreeing mean departs "
+                                       "from its base by more than this many standard deviations",
+                                       low=0.0, low_exclusive=True, high=100.0)
     fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
                                         "preloaded map's local slope (needs a fractional cell lookup)")
     z_min_m: float = param(-500.0, "lowest plausible point height, metres MSL (Dead Sea -430 m)",
@@ -160,8 +180,12 @@ class TerrainMapper:
             self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
             z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
         )
-        # The slope correction uses the preloaded surface: static, so one noisy update cannot bend it.
-        self._preload = np.array(elevation, dtype=np.float32, copy=True) if fractional_lookup else None
+        self._projection = PostProjection(elevation, fractional_lookup) if fractional_lookup else None
+        if self.config.update_rule == "fuse" and self.config.fuse_error_model == "stated" \
+                and self._projection is None:
+            raise ConfigError("update_rule fuse with fuse_error_model stated needs the map's "
+                              "fractional_lookup (PostGrid.fractional_cells_of_xy) for the slope; pass it, "
+                              "or set fuse_error_model: sigma_v")
         self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
         self._warm: dict[int, GaussianMixtureModel] | None = None
         self._scans_since_cold = 0
@@ -183,29 +207,6 @@ class TerrainMapper:
         if not self._window:
             return np.empty((0, 3))
         return np.concatenate(list(self._window))
-
-    def _post_heights(self, scan: FilteredScan) -> NDArray[np.float64]:
-        """Each point's height carried to its post along the preloaded map's local (bilinear) surface.
-
-        A point ~15 m from its post on a 30 % slope sits ~5 m above or below the post's height although
-        nothing changed; comparing it with the post is what makes ``replace`` flag unchanged slopes. The
-        correction is ``z − (preload(point) − preload(post))``; where a neighbour has no data, none.
-        """
-        z = scan.xyz[:, 2]
-        if scan.frac_rows is None or scan.frac_cols is None or self._preload is None or z.size == 0:
-            return z
-        rf, cf = scan.frac_rows, scan.frac_cols
-        p = self._preload
-        nr, nc = p.shape
-        if nr < 2 or nc < 2:
-            return z
-        r0 = np.clip(np.floor(rf).astype(np.int64), 0, nr - 2)
-        c0 = np.clip(np.floor(cf).astype(np.int64), 0, nc - 2)
-        fr, fc = np.clip(rf - r0, 0.0, 1.0), np.clip(cf - c0, 0.0, 1.0)
-        at_point = (p[r0, c0] * (1 - fr) * (1 - fc) + p[r0 + 1, c0] * fr * (1 - fc)
-                    + p[r0, c0 + 1] * (1 - fr) * fc + p[r0 + 1, c0 + 1] * fr * fc)
-        offset = at_point - p[scan.rows, scan.cols]
-        return np.where(np.isfinite(offset), z - offset, z)
 
     def _push_window(self, scan_id: int, xyz: NDArray[np.float64]) -> None:
         cap = max(1, self.config.max_window_points // self.config.window_scans)
@@ -230,15 +231,41 @@ class TerrainMapper:
             self._warm = dict(sweep.models)
         return sweep.best
 
+    def _at_posts(self, scan: FilteredScan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Each point's height carried to its post and its vertical 1-σ there, metres (``fuse``).
+
+        See :mod:`terrain_mapping.core.post_projection`. With the ``stated`` model the height is also
+        corrected for the surface's curvature and ``σ_post² = σ_v² + |∇P|² σ_h²``; with ``sigma_v`` (the
+        rule before it) the height is carried along the slope only and ``σ_post = σ_v``.
+        """
+        cfg = self.config
+        z = scan.xyz[:, 2]
+        curvature = slope_sq = np.zeros(z.shape[0])
+        if self._projection is not None:
+            z_post, curvature, slope_sq = self._projection.carry(scan)
+            if cfg.fuse_slope_correction:
+                z = z_post
+        if cfg.fuse_error_model == "sigma_v":
+            return z, scan.sigma_v
+        if cfg.fuse_slope_correction:
+            z = z - curvature
+        return z, np.sqrt(scan.sigma_v * scan.sigma_v + slope_sq * scan.sigma_h * scan.sigma_h)
+
     def _update_gmm(self, scan_id: int, scan: FilteredScan, gamma: NDArray[np.float64]) -> MapUpdates:
         cfg = self.config
         if cfg.update_rule == "replace":
             return self.map.apply_replace(scan_id, rows=scan.rows, cols=scan.cols, z=scan.xyz[:, 2],
                                           gamma=gamma, tau_alt=cfg.tau_alt, tau_gamma=cfg.tau_gamma)
-        z_post = self._post_heights(scan) if cfg.fuse_slope_correction else scan.xyz[:, 2]
-        return self.map.apply_fuse(scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma,
-                                   sigma_v=scan.sigma_v, tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k,
-                                   min_reset_points=cfg.fuse_min_reset_points)
+        z_post, sigma_post = self._at_posts(scan)
+        if cfg.fuse_error_model == "sigma_v":
+            return self.map.apply_fuse_sigma_v(
+                scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma, sigma_v=sigma_post,
+                tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k,
+                min_reset_points=cfg.fuse_min_reset_points)
+        return self.map.apply_fuse(
+            scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma, sigma=sigma_post,
+            tau_gamma=cfg.fuse_tau_gamma, gate_k=cfg.fuse_gate_k, change_k=cfg.fuse_small_change_k,
+            min_reset_points=cfg.fuse_min_reset_points)
 
     def process_scan(self, scan_id: int, points: object) -> ScanResult:
         """Process one radar scan.

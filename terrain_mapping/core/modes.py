@@ -9,15 +9,20 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-__all__ = ["METHODS", "RUN_MODES", "UPDATE_RULES", "Method", "RunMode", "UpdateRule"]
+__all__ = ["FUSE_ERROR_MODELS", "METHODS", "RUN_MODES", "UPDATE_RULES", "FuseErrorModel", "Method", "RunMode",
+           "UpdateRule"]
 
 #: Which method maps: the paper's GMM, or one of its Table 9 baselines.
 Method = Literal["gmm", "averaging", "kmeans"]
 #: How the ``gmm`` method writes a cell: the paper's ``replace`` or our ``fuse``.
 UpdateRule = Literal["replace", "fuse"]
+#: The ``fuse`` rule's error model: ``stated`` (σ_v and σ_h on the map's slope, gated evidence, a change test
+#: with a per-cell false-alarm budget) or ``sigma_v`` (the rule before it, kept for comparison).
+FuseErrorModel = Literal["stated", "sigma_v"]
 #: How the radar paces its scans: after each command (``lockstep``) or at 4 Hz wall time (``realtime``).
 RunMode = Literal["lockstep", "realtime"]
 
 METHODS: tuple[Method, ...] = get_args(Method)
 UPDATE_RULES: tuple[UpdateRule, ...] = get_args(UpdateRule)
 RUN_MODES: tuple[RunMode, ...] = get_args(RunMode)
+FUSE_ERROR_MODELS: tuple[FuseErrorModel, ...] = get_args(FuseErrorModel)

@@ -60,8 +60,8 @@ class FilteredScan:
         Points received, the rejected ones included.
     xyz : ndarray, shape (n, 3), float64
         Kept points, map frame ENU metres (z = MSL).
-    sigma_v : ndarray, shape (n,), float64
-        Their vertical 1-σ, metres.
+    sigma_h, sigma_v : ndarray, shape (n,), float64
+        Their horizontal and vertical 1-σ, metres.
     rows, cols : ndarray, shape (n,), int64
         Their nearest post (row 0 = north).
     frac_rows, frac_cols : ndarray, shape (n,), float64, or None
@@ -70,6 +70,7 @@ class FilteredScan:
 
     points_raw: int
     xyz: NDArray[np.float64]
+    sigma_h: NDArray[np.float64]
     sigma_v: NDArray[np.float64]
     rows: NDArray[np.int64]
     cols: NDArray[np.int64]
@@ -124,7 +125,7 @@ class PointFilter:
         ok &= (sv >= 0.0) & (sv < self.sigma_v_max)
         ok &= (z >= self.z_min_m) & (z <= self.z_max_m)
         xyz = np.column_stack((x[ok], y[ok], z[ok]))
-        sv = sv[ok]
+        sh, sv = sh[ok], sv[ok]
         rf = cf = None
         if xyz.shape[0]:
             if self._frac_lookup is not None:
@@ -142,7 +143,8 @@ class PointFilter:
             rows = cols = np.empty(0, dtype=np.int64)
             inside = np.empty(0, dtype=bool)
         return FilteredScan(
-            points_raw=int(x.shape[0]), xyz=xyz[inside], sigma_v=sv[inside], rows=rows[inside],
+            points_raw=int(x.shape[0]), xyz=xyz[inside], sigma_h=sh[inside], sigma_v=sv[inside],
+            rows=rows[inside],
             cols=cols[inside], frac_rows=rf[inside] if rf is not None else None,
             frac_cols=cf[inside] if cf is not None else None,
         )

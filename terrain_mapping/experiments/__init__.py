@@ -1,7 +1,8 @@
 """The paper's experiments (DESIGN §9: ``terrain-mapping experiment NAME --out DIR``), ROS-free.
 
 ``table5`` (with Figs. 7–10), ``table6``, ``table7`` (with Table 8 and Fig. 11) and ``table9`` (with
-Fig. 12) run the pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
+Fig. 12) and ``fuse`` (ours: no harm to an accurate map, :mod:`terrain_mapping.experiments.fuse`) run the
+pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
 and write each table as CSV and Markdown beside the paper's numbers, extended with the truth columns of
 metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all
 four into ``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything
@@ -22,7 +23,7 @@ __all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
 
 log = logging.getLogger(__name__)
 
-EXPERIMENTS: tuple[str, ...] = ("table5", "table6", "table7", "table9")
+EXPERIMENTS: tuple[str, ...] = ("table5", "table6", "table7", "table9", "fuse")
 
 
 def run_experiment(
@@ -38,7 +39,7 @@ def run_experiment(
     Parameters
     ----------
     name : str
-        ``table5``, ``table6``, ``table7`` or ``table9``.
+        ``table5``, ``table6``, ``table7``, ``table9`` or ``fuse``.
     out_dir : str or Path
         Output directory (created).
     scans : int, optional
@@ -55,9 +56,10 @@ def run_experiment(
     """
     if name not in EXPERIMENTS:
         raise TerrainMappingError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
-    from terrain_mapping.experiments import table5, table6, table7, table9
+    from terrain_mapping.experiments import fuse, table5, table6, table7, table9
 
     runners = {
+        "fuse": fuse.run_fuse,
         "table5": table5.run_table5,
         "table6": table6.run_table6,
         "table7": table7.run_table7,

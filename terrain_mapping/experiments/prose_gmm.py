@@ -200,9 +200,9 @@ def table7_prose(s: Summary, claim: Claims) -> str:
     )
     rf = tr[("rough", "fuse")]
     fuse_rows = [tr[(k, "fuse")] for k in kinds] + [jf]
-    claim(_m(rf, "rmse_after_m") == max(_m(v, "rmse_after_m") for v in fuse_rows),
-          "fuse does worst on the synthetic rough terrain",
-          ", ".join(f"{_m(v, 'rmse_after_m'):.2f}" for v in fuse_rows) + " m RMSE after")
+    claim(all(_m(v, "rmse_after_m") <= _m(v, "rmse_before_m") for v in fuse_rows),
+          "fuse leaves every terrain's map at or below its preload error, synthetic rough included",
+          ", ".join(f"{_m(v, 'rmse_before_m'):.2f} → {_m(v, 'rmse_after_m'):.2f}" for v in fuse_rows) + " m")
     step = {"rough": r["rough"]["post_step_median_m"], "moderate": r["moderate"]["post_step_median_m"],
             "smooth": r["smooth"]["post_step_median_m"], "Jacksboro": j["post_step_median_m"]}
     claim(step["rough"] == max(step.values()),
@@ -218,14 +218,14 @@ def table7_prose(s: Summary, claim: Claims) -> str:
         "moderate, smooth and Jacksboro maps at or below their preload error "
         f"({kept_rmse} m) "
         f"while cutting their changed-cell error by {cut(kept['moderate']):.0f}, {cut(kept['smooth']):.0f} "
-        f"and {cut(jf):.0f} %, but does worst on the synthetic rough terrain (RMSE "
-        f"{_m(rf, 'rmse_after_m'):.1f} m, false-update rate {100 * _m(rf, 'false_update_rate'):.0f} %, "
+        f"and {cut(jf):.0f} %, and the synthetic rough one too (RMSE {_m(rf, 'rmse_before_m'):.2f} → "
+        f"{_m(rf, 'rmse_after_m'):.2f} m, false-update rate {100 * _m(rf, 'false_update_rate'):.1f} %, "
         f"changed-cell RMSE {_m(rf, 'changed_rmse_before_m'):.1f} → "
-        f"{_m(rf, 'changed_rmse_after_m'):.1f} m). There neighbouring posts differ by {step['rough']:.0f} m "
-        f"(median; Jacksboro {step['Jacksboro']:.1f} m, smooth {step['smooth']:.1f} m), so the mean of the "
-        "points scattered over a cell is biased against the post height; fuse carries each point to its "
-        "post along the preload's bilinear slope, which removes most but not all of that bias where the "
-        "terrain curves within a cell: the cell-value-per-post model, not the GMM, is what limits rough "
-        "terrain."
+        f"{_m(rf, 'changed_rmse_after_m'):.1f} m), although there neighbouring posts differ by "
+        f"{step['rough']:.0f} m (median; Jacksboro {step['Jacksboro']:.1f} m, "
+        f"smooth {step['smooth']:.1f} m): "
+        "its error model gives each point the vertical error it has at its post, σ_v and σ_h on the map's "
+        "slope, so a point off its post on a steep cell counts for what it is worth (the `fuse` experiment "
+        "below)."
     )
     return " ".join(parts)

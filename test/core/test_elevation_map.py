@@ -73,7 +73,7 @@ def test_nan_and_inf_inputs_are_never_written() -> None:
                             gamma=[0.9, 0.9, np.nan, 0.9])
     assert len(up) == 1 and (up.rows[0], up.cols[0]) == (3, 3)
     up = emap.apply_fuse(1, rows=[0, 1, 2], cols=[0, 1, 2], z=[np.nan, 600.0, 600.0], gamma=[0.9, 0.9, 0.9],
-                         sigma_v=[5.0, np.inf, np.nan])
+                         sigma=[5.0, np.inf, np.nan])
     assert len(up) == 0
     assert np.all(np.isfinite(emap.elevation)) and np.all(np.isfinite(emap.variance))
 
@@ -128,15 +128,19 @@ def rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a.astype(np.float64) - b) ** 2)))
 
 
-def test_fuse_cuts_changed_cell_error_and_leaves_unchanged_cells_no_worse() -> None:
+@pytest.mark.parametrize("rule", ["apply_fuse", "apply_fuse_sigma_v"])
+def test_fuse_cuts_changed_cell_error_and_leaves_unchanged_cells_no_worse(rule: str) -> None:
     preload, truth, changed, scans = scenario(0)
     emap = ElevationMap(preload, prior_sigma_m=2.0)
     for k, (r, c, z, g, sv) in enumerate(scans):
-        emap.apply_fuse(k, rows=r, cols=c, z=z, gamma=g, sigma_v=sv)
+        kw = {"sigma": sv} if rule == "apply_fuse" else {"sigma_v": sv}
+        getattr(emap, rule)(k, rows=r, cols=c, z=z, gamma=g, **kw)
     before_c, after_c = rmse(preload[changed], truth[changed]), rmse(emap.elevation[changed], truth[changed])
     before_u = rmse(preload[~changed], truth[~changed])
     after_u = rmse(emap.elevation[~changed], truth[~changed])
-    assert after_c < 0.25 * before_c
+    # The stated model tests a change at 4 σ (a false-alarm rate below 1e-3 per cell), not 3 σ: a 15 m
+    # change seen by one σ≈10 m point a scan is confirmed after ~10 scans instead of ~6.
+    assert after_c < (0.3 if rule == "apply_fuse" else 0.25) * before_c
     assert after_u <= before_u
     assert np.all(np.isfinite(emap.variance))
 
@@ -145,7 +149,7 @@ def test_fuse_beats_replace_on_unchanged_cells() -> None:
     preload, truth, changed, scans = scenario(1)
     fused, replaced = ElevationMap(preload), ElevationMap(preload)
     for k, (r, c, z, g, sv) in enumerate(scans):
-        fused.apply_fuse(k, rows=r, cols=c, z=z, gamma=g, sigma_v=sv)
+        fused.apply_fuse(k, rows=r, cols=c, z=z, gamma=g, sigma=sv)
         replaced.apply_replace(k, rows=r, cols=c, z=z, gamma=g)
     assert rmse(fused.elevation[~changed], truth[~changed]) < 0.5 * rmse(replaced.elevation[~changed],
                                                                          truth[~changed])
@@ -153,7 +157,7 @@ def test_fuse_beats_replace_on_unchanged_cells() -> None:
 
 def test_fuse_on_an_agreeing_cell_is_the_inverse_variance_mean() -> None:
     emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
-    up = emap.apply_fuse(0, rows=[0, 0], cols=[0, 0], z=[102.0, 101.0], gamma=[1.0, 0.9], sigma_v=[4.0, 5.0])
+    up = emap.apply_fuse(0, rows=[0, 0], cols=[0, 0], z=[102.0, 101.0], gamma=[1.0, 0.9], sigma=[4.0, 5.0])
     w = np.array([1.0 / 16.0, 0.9 / 25.0])
     expected = (100.0 / 4.0 + (w * [102.0, 101.0]).sum()) / (0.25 + w.sum())
     assert up.new[0] == pytest.approx(expected, rel=1e-6)
@@ -161,18 +165,31 @@ def test_fuse_on_an_agreeing_cell_is_the_inverse_variance_mean() -> None:
     assert up.gamma[0] == pytest.approx(1.0)
 
 
-def test_fuse_resets_a_clearly_changed_cell_to_the_radar() -> None:
+def test_fuse_holds_a_clearly_changed_cell_for_one_scan_and_resets_it_when_a_second_confirms() -> None:
     emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
-    up = emap.apply_fuse(0, rows=[0, 0], cols=[0, 0], z=[150.0, 152.0], gamma=[0.95, 0.95],
-                         sigma_v=[3.0, 3.0])
+    assert len(emap.apply_fuse(0, rows=[0, 0], cols=[0, 0], z=[150.0, 152.0], gamma=[0.95, 0.95],
+                               sigma=[3.0, 3.0])) == 0
+    assert emap.elevation[0, 0] == 100.0
+    up = emap.apply_fuse(1, rows=[0], cols=[0], z=[151.0], gamma=[0.95], sigma=[3.0])
+    assert up.new[0] == pytest.approx(151.0, rel=1e-6)
+    assert emap.variance[0, 0] == pytest.approx(9.0 / 3.0 / 0.95, rel=1e-5)
+    # The reset value is the new base: a later agreeing point fuses with it, not with the stale preload.
+    emap.apply_fuse(2, rows=[0], cols=[0], z=[151.0], gamma=[0.95], sigma=[3.0])
+    assert emap.elevation[0, 0] == pytest.approx(151.0, abs=0.01)
+
+
+def test_the_rule_before_the_error_model_resets_a_clearly_changed_cell_at_once() -> None:
+    emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
+    up = emap.apply_fuse_sigma_v(0, rows=[0, 0], cols=[0, 0], z=[150.0, 152.0], gamma=[0.95, 0.95],
+                                 sigma_v=[3.0, 3.0])
     assert up.new[0] == pytest.approx(151.0, rel=1e-6)
     assert emap.variance[0, 0] == pytest.approx(9.0 / 2.0 / 0.95, rel=1e-5)
     # The reset value is the new base: a later agreeing point fuses with it, not with the stale preload.
-    emap.apply_fuse(1, rows=[0], cols=[0], z=[151.0], gamma=[0.95], sigma_v=[3.0])
+    emap.apply_fuse_sigma_v(1, rows=[0], cols=[0], z=[151.0], gamma=[0.95], sigma_v=[3.0])
     assert emap.elevation[0, 0] == pytest.approx(151.0, abs=0.01)
 
 
 def test_fuse_ignores_points_at_or_below_tau_gamma() -> None:
     emap = flat_map()
-    assert len(emap.apply_fuse(0, rows=[0], cols=[0], z=[600.0], gamma=[0.8], sigma_v=[3.0])) == 0
+    assert len(emap.apply_fuse(0, rows=[0], cols=[0], z=[600.0], gamma=[0.8], sigma=[3.0])) == 0
     assert emap.update_count.sum() == 0

@@ -157,7 +157,8 @@ def test_baseline_methods_update_changed_cells_and_report_sentinels(method: str)
 
 
 def test_fuse_rule_runs_through_the_pipeline_and_never_writes_nan() -> None:
-    mapper = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"))
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
+                           fractional_lookup=fractional_lookup)
     for k in range(5):
         mapper.process_scan(k, scan(k, change=30.0))
     assert np.all(np.isfinite(mapper.map.elevation)) and np.all(np.isfinite(mapper.map.variance))
@@ -210,9 +211,8 @@ def exact_scan(seed: int, n: int = 400) -> np.ndarray:
 
 def test_the_fractional_lookup_picks_the_same_cells_as_the_cell_lookup() -> None:
     pts = exact_scan(0)
-    a = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse")).process_scan(0, pts)
-    b = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
-                      fractional_lookup=fractional_lookup).process_scan(0, pts)
+    a = TerrainMapper(preload(), lookup).process_scan(0, pts)
+    b = TerrainMapper(preload(), lookup, fractional_lookup=fractional_lookup).process_scan(0, pts)
     assert a.stats.points_filtered == b.stats.points_filtered == 400
 
 
@@ -232,14 +232,23 @@ def test_fuse_slope_correction_keeps_an_unchanged_sloping_map_in_place(correct: 
         assert moved.max() > 0.3
 
 
-def test_fuse_holds_a_change_seen_by_one_point_until_a_second_confirms_it() -> None:
+@pytest.mark.parametrize("rule", ["apply_fuse", "apply_fuse_sigma_v"])
+def test_fuse_holds_a_change_seen_by_one_point_until_a_second_confirms_it(rule: str) -> None:
     from terrain_mapping.core.elevation_map import ElevationMap
 
     emap = ElevationMap(np.full((1, 1), 100.0, dtype=np.float32), prior_sigma_m=2.0)
-    up = emap.apply_fuse(0, rows=[0], cols=[0], z=[160.0], gamma=[0.99], sigma_v=[3.0], min_reset_points=2)
+    apply = getattr(emap, rule)
+    kw = {"sigma": [3.0]} if rule == "apply_fuse" else {"sigma_v": [3.0]}
+    up = apply(0, rows=[0], cols=[0], z=[160.0], gamma=[0.99], min_reset_points=2, **kw)
     assert len(up) == 0 and emap.elevation[0, 0] == 100.0
-    up = emap.apply_fuse(1, rows=[0], cols=[0], z=[158.0], gamma=[0.99], sigma_v=[3.0], min_reset_points=2)
+    up = apply(1, rows=[0], cols=[0], z=[158.0], gamma=[0.99], min_reset_points=2, **kw)
     assert len(up) == 1 and emap.elevation[0, 0] == pytest.approx(159.0, abs=0.01)
+
+
+def test_the_stated_fuse_model_needs_the_fractional_lookup_for_the_slope() -> None:
+    with pytest.raises(ConfigError, match=r"fractional_lookup.*fuse_error_model: sigma_v"):
+        TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"))
+    TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse", fuse_error_model="sigma_v"))
 
 
 def test_finite_but_impossible_heights_never_reach_the_map() -> None:

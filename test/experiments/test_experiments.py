@@ -146,10 +146,26 @@ def test_table9_compares_the_four_methods(outputs: Path) -> None:
     assert number(rows[0], "paper_max_change_m") == pytest.approx(29.05)
 
 
+def test_the_fuse_experiment_scores_every_rule_on_exact_and_outdated_preloads(outputs: Path) -> None:
+    check_outputs(outputs, "fuse", ("fuse",), ())
+    rows = read_csv(outputs / "fuse" / "fuse.csv")
+    assert {r["terrain"] for r in rows} == {"synthetic rough", "synthetic moderate", "synthetic smooth",
+                                            "Jacksboro (rough)"}
+    exact = [r for r in rows if r["preload"] == "exact"]
+    outdated = [r for r in rows if r["preload"] == "outdated"]
+    assert len(exact) == 16 and len(outdated) == 12
+    for r in exact:  # nothing changed: the preload is the truth, nothing observed is a changed cell
+        assert number(r, "rmse_before_m_mean") == 0.0 and r["changed_rmse_after_m_mean"] == ""
+    for r in outdated:
+        assert number(r, "changed_rmse_before_m_mean") > 5.0
+    stated = [r for r in rows if r["rule"].startswith("fuse (stated")]
+    assert all(0.0 <= number(r, "gate_share_mean") < 0.05 for r in stated)
+
+
 def test_the_results_doc_is_generated_from_the_outputs(outputs: Path, tmp_path: Path) -> None:
     # 12 scans and one seed need not support the full runs' claims: list the failures instead of refusing
     doc = write_results_doc(outputs, tmp_path / "results.md", on_false_claim="mark").read_text()
-    for heading in ("## Table 5", "## Table 6", "## Tables 7–8", "## Table 9"):
+    for heading in ("## Table 5", "## Table 6", "## Tables 7–8", "## Table 9", "## Beyond the paper"):
         assert heading in doc
     assert "nan" not in doc.lower() and "Not run" not in doc
     assert "(paper)" in doc and "*What the truth shows.*" in doc
