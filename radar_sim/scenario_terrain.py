@@ -8,6 +8,7 @@ scenario's changes, in the post grid's map frame; the flight flies over it. Bad 
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,12 +22,13 @@ from radar_sim.truth import Block, Mound, TerrainChange, TruthSurface
 from terrain_mapping.domain.config import from_mapping, read_scenario_file
 from terrain_mapping.domain.dem import DemRaster
 from terrain_mapping.domain.errors import ConfigError, DemError, ScenarioError
-from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
+from terrain_mapping.domain.post_grid import MAX_POSTS, PostGrid, resample_to_posts
 from terrain_mapping.domain.terrain_sources import load_terrain
 
 __all__ = [
     "ScenarioTerrain",
     "build_scenario_terrain",
+    "first_scan_off_map",
     "load_scenario_terrain",
     "parse_changes",
     "parse_flight",
@@ -35,7 +37,18 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _CHANGE_TYPES: dict[str, type] = {"mound": Mound, "block": Block}
-_TERRAIN_KEYS = {"source", "seed", "changes", "spacing_arcsec", "truth_spacing_m"}
+_TERRAIN_KEYS = {"source", "seed", "changes", "spacing_arcsec", "truth_spacing_m", "max_posts"}
+#: The smallest map a scan can use: its nearest useful points fall ~1.5 km ahead of the aircraft.
+MIN_EXTENT_M = 1000.0
+
+
+def _positive(section: Mapping[str, Any], key: str, *, default: float, where: str) -> float:
+    """``section[key]`` as a positive finite number (``default`` when absent); else a ScenarioError."""
+    value = section.get(key, default)
+    number = not isinstance(value, bool) and isinstance(value, (int, float))
+    if not number or not math.isfinite(value) or value <= 0:
+        raise ScenarioError(f"{where}.{key} = {value!r} must be a positive number")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -134,24 +147,79 @@ def build_scenario_terrain(
     seed = terrain.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f"terrain.seed = {seed!r} must be a whole number >= 0")
+    if not isinstance(terrain["source"], str):
+        raise ScenarioError(f"terrain.source = {terrain['source']!r} must be text: a path, sample:jacksboro "
+                            "or synthetic:rough|moderate|smooth")
+    spacing = _positive(terrain, "spacing_arcsec", default=1.0, where="terrain")
+    truth_spacing = _positive(terrain, "truth_spacing_m", default=10.0, where="terrain")
+    max_posts = terrain.get("max_posts", MAX_POSTS)
+    if isinstance(max_posts, bool) or not isinstance(max_posts, int) or max_posts < 1:
+        raise ScenarioError(f"terrain.max_posts = {max_posts!r} must be a whole number >= 1")
     changes = parse_changes(terrain.get("changes"))
     flight_cfg = parse_flight(flight) if flight is not None else None
     try:
-        dem = load_terrain(str(terrain["source"]), seed=seed)
-        grid, preload = resample_to_posts(dem, spacing_arcsec=float(terrain.get("spacing_arcsec", 1.0)))
+        dem = load_terrain(terrain["source"], seed=seed)
+        grid, preload = resample_to_posts(dem, spacing_arcsec=spacing, max_posts=max_posts)
     except DemError as exc:
         raise ScenarioError(f"terrain.source = {terrain['source']!r}: {exc}") from exc
+    _check_extent(grid, terrain["source"])
+    if flight_cfg is not None:
+        _check_start(grid, preload, flight_cfg)
     try:
-        truth = TruthSurface.for_grid(
-            dem, grid, changes=changes, spacing_m=float(terrain.get("truth_spacing_m", 10.0))
-        )
+        truth = TruthSurface.for_grid(dem, grid, changes=changes, spacing_m=truth_spacing)
         fl = Flight(flight_cfg, grid.frame, truth.height) if flight_cfg is not None else None
     except ConfigError as exc:
         raise ScenarioError(str(exc)) from exc
+    if fl is not None:
+        ground = float(np.asarray(truth.height(np.array([fl.start_xy[0]]), np.array([fl.start_xy[1]])))[0])
+        if not fl.altitude_m > ground:
+            raise ScenarioError(
+                f"flight: the aircraft starts at {fl.altitude_m:.0f} m MSL, at or below the terrain under it "
+                f"({ground:.0f} m); raise flight.altitude_m or give agl_m"
+            )
     logger.info(
         "scenario terrain %s: %d x %d posts, %d change(s)", dem.source, grid.rows, grid.cols, len(changes)
     )
     return ScenarioTerrain(dem=dem, grid=grid, preload=preload, truth=truth, flight=fl, changes=changes)
+
+
+def _check_extent(grid: PostGrid, source: str) -> None:
+    """Refuse a map smaller than :data:`MIN_EXTENT_M` each way (a scan would fall off it)."""
+    x0, y0 = grid.xy_of_cells(np.array([0, grid.rows - 1]), np.array([0, grid.cols - 1]))
+    width, height = abs(float(x0[1] - x0[0])), abs(float(y0[1] - y0[0]))
+    if min(width, height) < MIN_EXTENT_M:
+        raise ScenarioError(
+            f"terrain.source = {source!r}: the map is {grid.rows} x {grid.cols} posts, "
+            f"{width:.0f} x {height:.0f} m: too small for a scan (it needs {MIN_EXTENT_M:.0f} m each way)"
+        )
+
+
+def _check_start(grid: PostGrid, preload: NDArray[np.float32], flight: FlightConfig) -> None:
+    """Refuse a flight that does not start over a valid post of the map."""
+    rows, cols, inside = grid.cells_of_latlon(np.array([flight.start_lat]), np.array([flight.start_lon]))
+    if not bool(inside[0]) or not math.isfinite(float(preload[rows[0], cols[0]])):
+        south = grid.north_deg - (grid.rows - 1) * grid.dlat_deg
+        east = grid.west_deg + (grid.cols - 1) * grid.dlon_deg
+        raise ScenarioError(
+            f"flight.start ({flight.start_lat}, {flight.start_lon}) is not over a valid post of the map "
+            f"(it covers lat {south:.5f}..{grid.north_deg:.5f}, lon {grid.west_deg:.5f}..{east:.5f}"
+            "); start the flight over the DEM"
+        )
+
+
+def first_scan_off_map(terrain: ScenarioTerrain, scans: int, scan_period_s: float) -> int | None:
+    """The first scan whose platform is no longer over a valid post of the map (None if the flight stays).
+
+    A flight may leave the DEM: the radar then sees nothing; the run goes on, and says so.
+    """
+    if terrain.flight is None or scans <= 0:
+        return None
+    t = np.arange(scans, dtype=np.float64) * scan_period_s
+    pos = terrain.flight.position(t).reshape(-1, 3)
+    rows, cols, inside = terrain.grid.cells_of_xy(pos[:, 0], pos[:, 1])
+    over = inside & np.isfinite(terrain.preload[rows, cols])
+    off = np.flatnonzero(~over)
+    return int(off[0]) if off.size else None
 
 
 def load_scenario_terrain(path: str | Path) -> ScenarioTerrain:

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from radar_sim.radar import RadarModel
-from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
+from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain, first_scan_off_map
 from scan_controller.policy import make_policy
 from scan_controller.stats_input import controller_input
 from terrain_mapping.app.run_record import RunRecord
@@ -34,6 +34,8 @@ class World:
     terrain: ScenarioTerrain
     radar: RadarModel
     mapper: TerrainMapper
+    #: The first scan taken with the aircraft off the map's valid posts (None: it stays over the map).
+    off_map_scan: int | None = None
 
     @property
     def grid(self) -> PostGrid:
@@ -57,7 +59,12 @@ def build_world(scenario: Scenario, terrain: ScenarioTerrain | None = None) -> W
         scenario.mapper,
         fractional_lookup=terrain.grid.fractional_cells_of_xy,
     )
-    return World(terrain=terrain, radar=radar, mapper=mapper)
+    off = first_scan_off_map(terrain, scenario.scans, scenario.radar.scan_period_s)
+    if off is not None:
+        log.warning("scenario %s: the flight leaves the map's valid posts at scan %d (t = %.2f s) of %d; "
+                    "the scans after it see nothing", scenario.name, off, off * scenario.radar.scan_period_s,
+                    scenario.scans)
+    return World(terrain=terrain, radar=radar, mapper=mapper, off_map_scan=off)
 
 
 def run_closed_loop(

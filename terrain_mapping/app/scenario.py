@@ -101,6 +101,14 @@ def _section(data: Mapping[str, Any], key: str) -> dict[str, Any]:
     return dict(value)
 
 
+def _duration(data: Mapping[str, Any], where: str) -> float:
+    value = data.get("realtime_duration_s", 0.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 86_400.0:
+        raise ScenarioError(f"{where}: realtime_duration_s = {value!r} must be a number of seconds in "
+                            "[0, 86400] (0: the run takes `scans` scans)")
+    return float(value)
+
+
 def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
     """Validate a scenario given as a mapping (a parsed YAML document)."""
     if not isinstance(data, Mapping):
@@ -139,7 +147,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -
             scans=scans,
             seed=seed,
             mode=cast(RunMode, mode),  # checked against RUN_MODES above
-            realtime_duration_s=float(data.get("realtime_duration_s", 0.0)),
+            realtime_duration_s=_duration(data, where),
         )
     except (ConfigError, TypeError) as exc:
         raise ScenarioError(f"{where}: {exc}") from exc

@@ -42,6 +42,12 @@ __all__ = ["MapInputError", "MapUpdates", "ElevationMap"]
 
 logger = logging.getLogger(__name__)
 
+#: The largest magnitude an input value (height, σ, γ) may have to be used at all.
+MAX_INPUT_MAGNITUDE = 1e15
+#: The smallest 1-σ a fuse rule believes of a point, metres: no radar return locates a post to better
+#: than a decimetre, and a σ of 1e-40 m would make its weight infinite and the cell NaN.
+SIGMA_FLOOR_M = 0.1
+
 
 class MapInputError(TerrainMappingError, ValueError):
     """Arrays given to a map update do not match in length, or the preload is not a 2-D grid."""
@@ -144,15 +150,31 @@ class ElevationMap:
                                 f"{[n, c.shape[0], *[v.shape[0] for v in vals]]}")
         ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
         for v in vals:
-            ok &= np.isfinite(v)
+            # Beyond 1e15 no height, σ or γ means anything, and sums of such values overflow.
+            ok &= np.isfinite(v) & (np.abs(v) <= MAX_INPUT_MAGNITUDE)
         dropped = n - int(ok.sum())
         if dropped:
             logger.debug("dropped %d of %d update input(s): non-finite or outside the grid", dropped, n)
         lin = r[ok] * self.shape[1] + c[ok]
         return lin, [v[ok] for v in vals]
 
+    def _fuse_inputs(self, rows: object, cols: object, values: tuple[object, object, object], *,
+                     tau_gamma: float) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64],
+                                                NDArray[np.float64]]:
+        """``(lin, z, γ, σ)`` of the points a fuse rule takes: finite, on the grid, ``γ > tau_gamma``
+        (and > 0), ``σ > 0``; σ raised to :data:`SIGMA_FLOOR_M`, so no point's weight can overflow."""
+        lin, (zz, gg, ss) = self._clean(rows, cols, values)
+        q = (gg > tau_gamma) & (gg > 0.0) & (ss > 0.0)
+        return lin[q], zz[q], gg[q], np.maximum(ss[q], SIGMA_FLOOR_M)
+
     def _write(self, scan_id: int, lin: NDArray[np.int64], *, new: NDArray[np.float64],
                gamma: NDArray[np.float64]) -> MapUpdates:
+        # The layers are float32: a value that does not fit is never written.
+        with np.errstate(over="ignore"):
+            fits = np.isfinite(new.astype(np.float32))
+        if not fits.all():
+            logger.warning("scan %d: %d update(s) outside float32 range dropped", scan_id, int((~fits).sum()))
+            lin, new, gamma = lin[fits], new[fits], gamma[fits]
         flat = self.elevation.reshape(-1)
         old = flat[lin].copy()
         new32 = new.astype(np.float32)
@@ -228,9 +250,7 @@ class ElevationMap:
         min_reset_points : int
             Points a reset needs (disagreeing ones from at least two scans for a large change).
         """
-        lin, (zz, gg, ss) = self._clean(rows, cols, (z, gamma, sigma))
-        q = (gg > tau_gamma) & (ss > 0.0)
-        lin, zz, gg, ss = lin[q], zz[q], gg[q], ss[q]
+        lin, zz, gg, ss = self._fuse_inputs(rows, cols, (z, gamma, sigma), tau_gamma=tau_gamma)
         if lin.size == 0:
             return MapUpdates.empty()
         if self._evidence is None:  # the fuse state is only allocated when the rule is used
@@ -264,9 +284,7 @@ class ElevationMap:
             Points of evidence (accumulated since the last reset) a cell needs before the change test
             may reset it: with 2, one outlier with a high γ cannot move a cell by tens of metres.
         """
-        lin, (zz, gg, sv) = self._clean(rows, cols, (z, gamma, sigma_v))
-        q = (gg > tau_gamma) & (sv > 0.0)
-        lin, zz, gg, sv = lin[q], zz[q], gg[q], sv[q]
+        lin, zz, gg, sv = self._fuse_inputs(rows, cols, (z, gamma, sigma_v), tau_gamma=tau_gamma)
         if lin.size == 0:
             return MapUpdates.empty()
         if self._base is None:  # the fuse state is only allocated when the rule is used

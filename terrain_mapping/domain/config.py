@@ -174,9 +174,13 @@ def read_scenario_file(path: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path} is not valid YAML: {exc}") from exc
+    except OSError as exc:
+        raise ScenarioError(f"scenario file {path} cannot be read: {exc.strerror}") from exc
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{path}: a scenario is a YAML mapping, got {type(data).__name__}")
     return dict(data)

@@ -370,10 +370,19 @@ def sample_posts(dem: DemRaster, grid: PostGrid, *, strict: bool = False) -> NDA
     return out
 
 
+#: The most posts a map may have unless told otherwise: 1e8 posts are 400 MB per float32 layer (a 1°
+#: DTED Level 2 tile has 1.3e7), and the mapper keeps about ten such arrays.
+MAX_POSTS = 100_000_000
+#: The fewest posts each way a map needs (a bilinear surface, a cell with neighbours).
+MIN_POSTS = 3
+
+
 def resample_to_posts(
     dem: DemRaster,
     spacing_arcsec: float = 1.0,
     bounds: tuple[float, float, float, float] | None = None,
+    *,
+    max_posts: int = MAX_POSTS,
 ) -> tuple[PostGrid, NDArray[np.float32]]:
     """Resample a DEM in any CRS onto posts on whole multiples of ``spacing_arcsec`` (EPSG:4326).
 
@@ -388,6 +397,12 @@ def resample_to_posts(
     -------
     grid : PostGrid
     heights : ndarray of float32, shape (grid.rows, grid.cols), metres; NaN where no valid neighbour.
+
+    Raises
+    ------
+    DemError
+        The posts would exceed ``max_posts`` (checked before anything is allocated, naming the size),
+        the grid is smaller than :data:`MIN_POSTS` each way, or no post has a valid height.
     """
     if bounds is None:
         bounds = _centre_hull_lonlat(dem)
@@ -395,7 +410,22 @@ def resample_to_posts(
     grid = PostGrid.from_bounds(
         west=west, south=south, east=east, north=north, spacing_arcsec=spacing_arcsec
     )
+    n_posts = grid.rows * grid.cols
+    if n_posts > max_posts:
+        raise DemError(
+            f"{dem.source}: {grid.rows} x {grid.cols} = {n_posts:,} posts of {spacing_arcsec:g}″ "
+            f"({n_posts * 4 / 1e9:,.1f} GB per float32 layer) exceed the limit of {max_posts:,} posts; crop "
+            "the DEM, use a coarser spacing_arcsec, or raise the limit (terrain.max_posts)"
+        )
+    if grid.rows < MIN_POSTS or grid.cols < MIN_POSTS:
+        raise DemError(
+            f"{dem.source}: {grid.rows} x {grid.cols} posts of {spacing_arcsec:g}″ is too small a map; it "
+            f"needs at least {MIN_POSTS} x {MIN_POSTS} posts (a radar scan reaches kilometres)"
+        )
     heights = sample_posts(dem, grid, strict=False)
+    if not np.isfinite(heights).any():
+        raise DemError(f"{dem.source}: no post of the {grid.rows} x {grid.cols} map has a valid height "
+                       "(the DEM is nodata over its whole extent)")
     logger.info(
         "resampled %s onto %d x %d posts of %g″ (%.1f%% valid)",
         dem.source,
