@@ -14,6 +14,18 @@ Modes (DESIGN §4):
   (it too waits for ``wait_for_subscribers`` readers before scan 0).
 
 Timers run on the steady clock, never on sim time: this node is the one that drives ``/clock``.
+
+Every scan says which ``map`` frame it was cast in (``map_origin_*``: the origin of the model's frame),
+so a mapper built on another terrain refuses it instead of updating an unrelated map.
+
+Commands are checked (:func:`~terrain_mapping.ros.conversions.azimuth_command_from_msg`): a limit that is
+NaN, infinite, negative or above 90° is logged, counted and ignored, as if it had not come (a lockstep
+radar keeps waiting for a usable command); a valid limit above ``radar.max_limit_deg`` is clipped by the
+model. No callback raises on what a message carries. ``/diagnostics`` (one status ``radar_sim: inputs``),
+at most once per second of steady time and at shutdown: ``inputs_received`` (commands),
+``inputs_rejected``, ``rejected.<reason>``, ``commands_ignored`` (valid, but not for the scan a lockstep
+radar waits for), ``scans_published``, ``processing_ms_mean`` / ``processing_ms_max`` (making and
+publishing one scan); level ``error`` once the radar has stopped (lockstep timeout, a scan it cannot make).
 """
 
 from __future__ import annotations
@@ -21,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,13 +49,19 @@ from terrain_mapping.core.modes import RUN_MODES, RunMode
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.conversions import radar_scan_msg
+from terrain_mapping.ros.conversions import azimuth_command_from_msg, radar_scan_msg
+from terrain_mapping.ros.diagnostics import (
+    REASON_INTERNAL,
+    DiagnosticsReporter,
+    InputHealth,
+    LogLimiter,
+    NodeStatus,
+    reason_of,
+)
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 
 __all__ = ["LockstepTimeout", "RadarSimNode", "SimConfig", "main"]
-
-
 
 class LockstepTimeout(TerrainMappingError):
     """Lockstep waited longer than ``sim.command_timeout_s`` for a command."""
@@ -107,7 +126,13 @@ class RadarSimNode(Node):
         self.next_scan = 0
         self.done = False
         self.failed = False
+        self.failure = ""
         self.started = False
+        self.commands_ignored = 0
+        self.health = InputHealth("radar_sim")
+        self._log_limit = LogLimiter()
+        frame = self.model.flight.frame
+        self.map_origin_deg = (float(frame.lat0_deg), float(frame.lon0_deg))
         self._last_published_wall = 0.0
         self._scan_pub = self.create_publisher(
             RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
@@ -129,6 +154,7 @@ class RadarSimNode(Node):
             )
         else:
             self._timer = self.create_timer(0.01, self._lockstep_tick, clock=steady)
+        self.diagnostics = DiagnosticsReporter(self, self.status)
 
     def _model_from_scenario(self, radar_config: RadarConfig) -> RadarModel:
         if not self.sim.scenario_file:
@@ -143,7 +169,21 @@ class RadarSimNode(Node):
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_next(self) -> None:
-        scan = self.model.scan(self.next_scan, self.limit_deg)
+        t0 = time.perf_counter()
+        try:
+            self._publish_scan()
+        except Exception as exc:  # a callback never raises: a scan the model cannot make stops the radar
+            self._stop(
+                f"cannot make scan {self.next_scan} at limit {self.limit_deg} deg: {type(exc).__name__}: "
+                f"{exc}\n{traceback.format_exc()}"
+            )
+        finally:
+            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+
+    def _publish_scan(self) -> None:
+        scan = dataclasses.replace(
+            self.model.scan(self.next_scan, self.limit_deg), map_origin_deg=self.map_origin_deg
+        )
         clock = ClockMsg()
         msg = radar_scan_msg(scan, frame_id=self.sim.frame_id)
         clock.clock = msg.header.stamp
@@ -165,12 +205,15 @@ class RadarSimNode(Node):
             self._publish_next()
             return
         if time.monotonic() - self._last_published_wall > self.sim.command_timeout_s:
-            self.failed = True
+            rejected = self.health.rejected_total
             message = (
                 f"no command for scan {self.next_scan} within sim.command_timeout_s = "
-                f"{self.sim.command_timeout_s} s; stopping (is scan_controller running?)"
+                f"{self.sim.command_timeout_s} s; stopping (is scan_controller running? did terrain_mapper "
+                f"refuse scan {self.next_scan - 1}? see {topics.DIAGNOSTICS}"
+                + (f"; {rejected} command(s) were refused here" if rejected else "")
+                + ")"
             )
-            self.get_logger().error(message)
+            self._stop(message)
             if self._raise_on_failure:
                 # A standalone radar_sim process exits (code 2) so a supervisor sees the failure.
                 raise LockstepTimeout(message)
@@ -185,18 +228,47 @@ class RadarSimNode(Node):
         self.started = True
         self._publish_next()
 
-    def _on_command(self, cmd: AzimuthCommand) -> None:
-        limit = float(cmd.azimuth_limit_deg)
-        if not limit == limit or limit < 0:  # NaN or negative: a malformed command
-            self.get_logger().warning(f"ignoring command with azimuth limit {cmd.azimuth_limit_deg}")
+    def _stop(self, message: str) -> None:
+        self.failed = True
+        self.failure = message.splitlines()[0]
+        self.get_logger().error(message)
+
+    def _on_command(self, msg: AzimuthCommand) -> None:
+        self.health.received += 1
+        try:
+            cmd = azimuth_command_from_msg(msg)
+        except TerrainMappingError as exc:
+            self._refuse(reason_of(exc), str(exc))
+            return
+        except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
+            self._refuse(REASON_INTERNAL, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
             return
         if self.sim.mode == "realtime":
-            self.limit_deg = limit
+            self.limit_deg = cmd.limit_deg
             return
-        if int(cmd.applies_from_scan) != self.next_scan or self.done or self.failed or not self.started:
-            return  # stale or duplicate: lockstep waits for the command of the scan it is about to take
-        self.limit_deg = limit
+        if cmd.applies_from_scan != self.next_scan or self.done or self.failed or not self.started:
+            self.commands_ignored += 1  # stale, early or duplicate: lockstep waits for the next scan's
+            return
+        self.limit_deg = cmd.limit_deg
         self._publish_next()
+
+    def _refuse(self, reason: str, why: str) -> None:
+        n = self.health.reject(reason)
+        if self._log_limit.allow(n):
+            self.get_logger().warning(f"ignoring a command ({reason}, {n} so far): {why}")
+
+    # -- diagnostics ------------------------------------------------------------------------------
+    def status(self) -> NodeStatus:
+        """The node's status for ``/diagnostics`` (see the module docstring for the keys)."""
+        return self.health.status(
+            {"commands_ignored": self.commands_ignored, "scans_published": self.next_scan},
+            error=self.failure,
+        )
+
+    def destroy_node(self) -> None:
+        """Publish the last diagnostics report, then destroy the node."""
+        self.diagnostics.final()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

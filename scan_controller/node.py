@@ -3,12 +3,25 @@
 Subscribes ``/terrain/stats`` (MapperStats) and publishes ``/scan_controller/command`` (AzimuthCommand)
 for every stats message: the limit the radar uses from the next scan on, and the rule that fired.
 All thresholds are ROS parameters (declared with descriptors from :class:`ControllerConfig`).
+
+Every stats message is answered, so a lockstep radar never waits for a command that will not come:
+stats that break the MapperStats contract (a field missing, a NaN or out-of-range number, an unknown
+method; :func:`~terrain_mapping.ros.conversions.scan_stats_from_msg` and
+:class:`~scan_controller.policy.ControllerInput`), and stats whose scan id does not follow the current
+scan (see :mod:`scan_controller.policy`), are logged, counted by reason and answered with ``hold`` at the
+current limit. Nothing a message carries raises out of the callback.
+
+``/diagnostics`` (one status ``scan_controller: inputs``), at most once per second of steady time and at
+shutdown: ``inputs_received``, ``inputs_rejected``, ``rejected.<reason>``, ``scans_processed`` (stats the
+policy judged), ``commands_sent``, ``processing_ms_mean`` / ``processing_ms_max`` (the stats callback).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
+import time
+import traceback
 from typing import Any
 
 from rclpy.node import Node
@@ -19,10 +32,21 @@ from scan_controller.stats_input import controller_input
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import azimuth_command_msg, scan_stats_from_msg
+from terrain_mapping.ros.diagnostics import (
+    REASON_INTERNAL,
+    DiagnosticsReporter,
+    InputHealth,
+    LogLimiter,
+    NodeStatus,
+    reason_of,
+    safe_int,
+)
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 
 __all__ = ["ScanControllerNode", "main"]
+
+_UINT32_MAX = 2**32 - 1
 
 
 class ScanControllerNode(Node):
@@ -41,6 +65,9 @@ class ScanControllerNode(Node):
         self.config = declare_config(self, ControllerConfig, overrides=overrides)
         self.policy = make_policy(self.config)
         self.commands_sent = 0
+        self.scans_processed = 0
+        self.health = InputHealth("scan_controller")
+        self._log_limit = LogLimiter()
         self._pub = self.create_publisher(
             AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
         )
@@ -50,19 +77,63 @@ class ScanControllerNode(Node):
             self._on_stats,
             topics.qos_for_topic(topics.MAPPER_STATS, role="loop"),
         )
+        self.diagnostics = DiagnosticsReporter(self, self.status)
 
     def _on_stats(self, stats: MapperStats) -> None:
+        t0 = time.perf_counter()
+        self.health.received += 1
+        try:
+            self._answer(stats)
+        except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
+            self._refuse(
+                safe_int(getattr(stats, "scan_id", None)),
+                REASON_INTERNAL,
+                f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
+            )
+        finally:
+            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+
+    def _answer(self, stats: MapperStats) -> None:
+        sid = safe_int(getattr(stats, "scan_id", None))
         try:
             decision = self.policy.step(controller_input(scan_stats_from_msg(stats)))
         except TerrainMappingError as exc:
             # Answer with a hold: a lockstep radar waits for a command after every scan, and a
             # malformed stats message must not stall the loop until its timeout.
-            self.get_logger().warning(f"stats of scan {stats.scan_id} unusable ({exc}); holding the limit")
+            self._refuse(sid, reason_of(exc), f"{exc}; holding the limit")
             decision = AzimuthDecision(
-                applies_from_scan=int(stats.scan_id) + 1, limit_deg=float(self.policy.limit_deg), rule="hold"
+                applies_from_scan=max(sid, -1) + 1, limit_deg=float(self.policy.limit_deg), rule="hold"
             )
+        else:
+            if self.policy.last_refusal is not None:
+                self._refuse(sid, self.policy.last_refusal, "holding the limit")
+            else:
+                self.scans_processed += 1
+        if decision.applies_from_scan > _UINT32_MAX:
+            return  # the answer to an absurd id cannot be written (uint32), and no radar waits for it
         self._pub.publish(azimuth_command_msg(decision, header=stats.header))
         self.commands_sent += 1
+
+    def _refuse(self, scan_id: int, reason: str, why: str) -> None:
+        n = self.health.reject(reason)
+        if self._log_limit.allow(n):
+            text = f"stats of scan {scan_id} refused ({reason}, {n} so far): {why}"
+            if reason == REASON_INTERNAL:
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
+
+    # -- diagnostics ------------------------------------------------------------------------------
+    def status(self) -> NodeStatus:
+        """The node's status for ``/diagnostics`` (see the module docstring for the keys)."""
+        return self.health.status(
+            {"scans_processed": self.scans_processed, "commands_sent": self.commands_sent}
+        )
+
+    def destroy_node(self) -> None:
+        """Publish the last diagnostics report, then destroy the node."""
+        self.diagnostics.final()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -33,9 +33,20 @@ change: it is reported as ``hold`` and neither restarts the streaks nor the time
 Empty scans and gaps. A NaN mean γ_max (a scan without points, or no model) is neither high nor low: it
 breaks both streaks, but time runs on for the reset timer. A jump in scan ids (scans lost on the way)
 breaks both streaks too, since the missing scans cannot be shown to have stayed above or below a
-threshold; the reset timer counts scan ids, i.e. time. A scan id not greater than the previous one
-(a replay restarted, a duplicate) is logged and answered with ``hold`` at the current limit, state
-unchanged.
+threshold; the reset timer counts scan ids, i.e. time.
+
+Which scan is "current". The controller's current scan is the last one whose stats it accepted, and the
+stats it accepts next are those of the scans the radar takes after it: the ids judged by
+:class:`~terrain_mapping.ros.diagnostics.ScanSequence` (the mapper node uses the same rule). An id at most
+``MAX_SCAN_GAP`` (40 scans, 10 s) ahead is the next scan or a gap. A duplicate, an id that goes back, or
+one further ahead than any stall explains (e.g. one stats message with id 10⁹ in a run at scan 50) is
+answered with ``hold`` at the current limit, state unchanged, so it cannot make every later scan look
+old and freeze the controller: the next real scan continues the sequence as if it had not come. Only
+when three consecutive ids (``j, j + 1, j + 2``) all lie off the sequence has the radar really moved on
+(restarted, or stalled longer than 10 s): the controller follows them as after a gap, from the third
+(streaks restart; after ids that went back the reset timer restarts too, since the scans since the last
+change can no longer be counted). :attr:`AzimuthPolicy.last_refusal` says why the last input was
+answered with a refusal-``hold`` (None when it was judged).
 
 :class:`UpdateCountPolicy` (the baselines, which have no responsibilities; paper §3.2.3: "the azimuth
 angle is increased according to the number of updated grids") is Table 1's increase rule without the
@@ -54,6 +65,7 @@ from typing import Literal
 
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError, TerrainMappingError
+from terrain_mapping.ros.diagnostics import ScanSequence
 
 __all__ = [
     "ControllerConfig",
@@ -215,7 +227,9 @@ class AzimuthPolicy:
         self.config = config if config is not None else ControllerConfig()
         self._limit = float(self.config.initial_limit_deg)
         self._last_change_scan = -1
-        self._last_scan: int | None = None
+        self.sequence = ScanSequence()
+        #: Why the last input was refused (a ScanSequence reason), or None if it was judged.
+        self.last_refusal: str | None = None
         # (gamma_max_mean, cells_updated) of the consecutive scans since the last change or gap.
         self._recent: deque[tuple[float, int]] = deque(maxlen=self._history_len())
 
@@ -242,13 +256,20 @@ class AzimuthPolicy:
             ``applies_from_scan = inp.scan_id + 1``, the new limit (deg) and the rule that fired.
         """
         k = int(inp.scan_id)
-        if self._last_scan is not None and k <= self._last_scan:
-            logger.warning("scan id %d not after the previous %d; holding the limit", k, self._last_scan)
+        previous = self.sequence.last
+        admission = self.sequence.admit(k)
+        if not admission.accepted:
+            self.last_refusal = admission.reason
+            logger.debug("stats of scan %d do not follow scan %s (%s); holding the limit", k, previous,
+                         admission.reason)
             return AzimuthDecision(k + 1, self._limit, "hold")
-        if self._last_scan is not None and k != self._last_scan + 1:
-            logger.info("scan ids jump from %d to %d; restarting the streaks", self._last_scan, k)
+        self.last_refusal = None
+        if previous is not None and k != previous + 1:
+            logger.info("scan ids jump from %d to %d; restarting the streaks", previous, k)
             self._recent.clear()
-        self._last_scan = k
+            if k <= self._last_change_scan:
+                # The sequence went back (a restarted radar): count the reset time from here.
+                self._last_change_scan = k - 1
         self._recent.append((float(inp.gamma_max_mean), int(inp.cells_updated)))
 
         c = self.config

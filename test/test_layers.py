@@ -215,6 +215,7 @@ def test_the_graph_topics_are_those_of_the_design():
         "/terrain/elevation": "terrain_mapping_msgs/msg/ElevationGrid",
         "/scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
         "/clock": "rosgraph_msgs/msg/Clock",
+        "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     }
 
 

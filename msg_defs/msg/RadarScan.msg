@@ -14,3 +14,9 @@ float64 heading_deg                 # platform heading, compass deg clockwise fr
 # The points: float fields x y z (map frame, metres, z = altitude MSL), sigma_h, sigma_v
 # (1-sigma horizontal and vertical uncertainty, metres). header.frame_id = "map".
 sensor_msgs/PointCloud2 points
+# Which map frame the points were cast in: its origin (the centre of the azimuthal-equidistant projection
+# of "map"). A receiver whose own map has another origin refuses the scan (another terrain). Last in the
+# message, so the CDR of a scan recorded before these fields existed still reads up to here.
+bool map_origin_valid               # the two origin fields are set; false = unknown (then they are 0)
+float64 map_origin_latitude_deg     # latitude of the map frame origin, deg (WGS84)
+float64 map_origin_longitude_deg    # longitude of the map frame origin, deg (WGS84), in [-180, 180]

@@ -4,6 +4,12 @@ The scans are decoded from the bag exactly as the mapper node decodes them, then
 :class:`~terrain_mapping.core.mapper.TerrainMapper` built with any method and parameters; the controller runs
 beside it and its commands are reported, but cannot steer a recorded radar. With the recorded mapper
 parameters the replay reproduces the recorded statistics and updates.
+
+The scans are judged as the mapper node judges them: a scan that breaks the RadarScan contract, was cast
+in another map frame than the replay's map, or whose id does not continue the scans before it (the
+node's :class:`~terrain_mapping.ros.diagnostics.ScanSequence`) is logged, skipped and counted in
+:attr:`RunRecord.skipped <terrain_mapping.app.run_record.RunRecord>`; a bag is never refused for one bad
+message. Bags recorded before RadarScan carried its map origin replay as they did (origin unknown).
 """
 
 from __future__ import annotations
@@ -20,10 +26,19 @@ from scan_controller.stats_input import controller_input
 from terrain_mapping.app.closed_loop import World, build_world
 from terrain_mapping.app.run_record import RunRecord
 from terrain_mapping.app.scenario import Scenario, scenario_from_mapping
-from terrain_mapping.domain.errors import BagError, TerrainMappingError
+from terrain_mapping.domain.errors import BagError, ConversionError, TerrainMappingError
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import radar_scan_from_msg
+from terrain_mapping.ros.diagnostics import (
+    REASON_CORE,
+    REASON_MAP_ORIGIN,
+    REASON_UNDECODABLE,
+    LogLimiter,
+    ScanSequence,
+    map_origin_mismatch,
+    reason_of,
+)
 
 __all__ = ["replay_bag", "scenario_from_bag"]
 
@@ -57,29 +72,62 @@ def replay_bag(
 ) -> RunRecord:
     """Feed every ``/radar/scan`` of ``bag`` through the mapper and controller of ``scenario``.
 
-    Malformed scans (missing fields, wrong frame) are logged and skipped, as the node does.
+    Malformed scans, scans of another map and scans out of sequence are logged, skipped and counted in
+    the record's ``skipped``, as the node does.
+
+    Raises
+    ------
+    BagError
+        The bag cannot be opened or has no ``/radar/scan`` topic.
     """
     world = world or build_world(scenario)
     policy = make_policy(scenario.controller)
     record = RunRecord(shape=world.grid.shape)
+    origin = (world.grid.frame.lat0_deg, world.grid.frame.lon0_deg)
+    sequence = ScanSequence()
+    limiter = LogLimiter()
+    topic = topics.RADAR_SCAN
+
+    def skip(reason: str, why: str) -> None:
+        n = record.skip(topic, reason)
+        if limiter.allow(n):
+            log.warning("skipping a scan of %s (%s, %d so far): %s", bag, reason, n, why)
+
     reader = open_bag(bag)
     try:
-        conns = [c for c in reader.connections if c.topic == topics.RADAR_SCAN]
+        conns = [c for c in reader.connections if c.topic == topic]
         if not conns:
-            raise BagError(f"bag {bag} has no {topics.RADAR_SCAN} topic")
+            raise BagError(f"bag {bag} has no {topic} topic")
         total = sum(c.msgcount for c in conns)
         for i, (conn, _t, raw) in enumerate(reader.messages(connections=conns), start=1):
-            msg: Any = reader.deserialize(raw, conn.msgtype)
+            if progress is not None:
+                progress(i, total)
+            try:
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # rosbags raises several types on bytes that do not fit the type
+                skip(REASON_UNDECODABLE, f"{type(exc).__name__}: {exc}")
+                continue
             try:
                 scan = radar_scan_from_msg(msg, expected_frame="map")
+            except ConversionError as exc:
+                skip(reason_of(exc), str(exc))
+                continue
+            mismatch = map_origin_mismatch(scan.map_origin_deg, origin)
+            if mismatch is not None:
+                sequence.note_refused(scan.scan_id)
+                skip(REASON_MAP_ORIGIN, mismatch)
+                continue
+            admission = sequence.admit(scan.scan_id)
+            if not admission.accepted:
+                skip(admission.reason or REASON_CORE, f"scan {scan.scan_id} after scan {sequence.last}")
+                continue
+            try:
                 result = world.mapper.process_scan(scan.scan_id, scan.points)
             except TerrainMappingError as exc:
-                log.warning("skipping scan %s: %s", msg.scan_id, exc)
+                skip(REASON_CORE, f"scan {scan.scan_id}: {exc}")
                 continue
             record.add_scan(scan, result)
             policy.step(controller_input(result.stats))
-            if progress is not None:
-                progress(i, total)
     finally:
         reader.close()
     return record

@@ -5,12 +5,18 @@ results) and read back from a bag (``/radar/scan``, ``/terrain/stats``, ``/terra
 with rosbags and the project's conversions), so metrics and figures are computed one way whatever ran
 the graph, and the loop/graph equality test compares records. The observed cells of a recorded scan are
 found by the mapper's own :class:`~terrain_mapping.core.point_filter.PointFilter`.
+
+A recorded message that cannot be used (bytes that do not deserialise, a message that breaks its
+contract, a second message for one scan) is skipped with a warning and counted in
+:attr:`RunRecord.skipped`, as the nodes do; one bad message never costs the whole run its record.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,8 +32,21 @@ from terrain_mapping.domain.radar_scan import RadarScanData
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import map_updates_from_msg, radar_scan_from_msg, scan_stats_from_msg
+from terrain_mapping.ros.diagnostics import (
+    REASON_DUPLICATE,
+    REASON_MAP_ORIGIN,
+    REASON_NO_SCAN,
+    REASON_NO_UPDATES,
+    REASON_UNDECODABLE,
+    LogLimiter,
+    map_origin_mismatch,
+    reason_of,
+    safe_int,
+)
 
 __all__ = ["RunRecord", "ScanLog", "UpdateBlock", "run_record_from_bag"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,15 +68,29 @@ class UpdateBlock:
 
 @dataclass
 class RunRecord:
-    """Everything scored or plotted about a run."""
+    """Everything scored or plotted about a run.
+
+    Attributes
+    ----------
+    skipped : dict of str to int
+        Input messages left out, by ``"<topic>:<reason>"`` (reasons of :mod:`terrain_mapping.ros.diagnostics`,
+        e.g. ``"/radar/scan:cloud"``); empty when every message was used. For ``run_info.json``.
+    """
 
     shape: tuple[int, int]
     scans: list[ScanLog] = field(default_factory=list)
     updates: list[UpdateBlock] = field(default_factory=list)
     observed: NDArray[np.bool_] = field(init=False)
+    skipped: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.observed = np.zeros(self.shape, dtype=bool)
+
+    def skip(self, topic: str, reason: str) -> int:
+        """Count one message of ``topic`` left out for ``reason``; returns the count of that key."""
+        key = f"{topic}:{reason}"
+        self.skipped[key] = self.skipped.get(key, 0) + 1
+        return self.skipped[key]
 
     def add_observed(self, cells: NDArray[np.int64]) -> None:
         """Mark ``cells`` (shape (n, 2), (row, col)) as observed."""
@@ -122,7 +155,9 @@ class RunRecord:
 _RECORD_TOPICS = (topics.RADAR_SCAN, topics.MAPPER_STATS, topics.GRID_UPDATES)
 
 
-def run_record_from_bag(bag: str | Path, point_filter: PointFilter) -> RunRecord:
+def run_record_from_bag(
+    bag: str | Path, point_filter: PointFilter, *, map_origin_deg: tuple[float, float] | None = None
+) -> RunRecord:
     """Rebuild a :class:`RunRecord` from a recorded bag.
 
     Parameters
@@ -131,19 +166,37 @@ def run_record_from_bag(bag: str | Path, point_filter: PointFilter) -> RunRecord
         rosbag2 directory or ``.mcap`` file.
     point_filter : PointFilter
         The run's mapper filter (``TerrainMapper.point_filter``): it finds each scan's observed cells.
+    map_origin_deg : (lat, lon), optional
+        The run's map origin, WGS84 degrees: recorded scans cast in another map frame are left out (as
+        the mapper node refuses them). Not checked when not given.
 
-    Scans without stats (a scan the mapper never answered, e.g. at Ctrl-C) are left out; the observed
-    mask counts only the scans that have stats, as the mapper saw them.
+    Scans without stats (a scan the mapper never answered or refused, e.g. at Ctrl-C) are left out; the
+    observed mask counts only the scans that have stats, as the mapper saw them. Every message that
+    cannot be used (undecodable bytes, a broken contract, a second message of one scan: the first is
+    kept, as the mapper maps an id once; updates outside the map) is skipped, logged and counted in
+    :attr:`RunRecord.skipped`, and so is a scan left without its RadarScan or its GridUpdate by that.
 
     Raises
     ------
     BagError
-        The bag lacks one of the three topics, or holds a message that cannot be decoded.
+        The bag cannot be opened or lacks one of the three topics, or it holds stats messages of which
+        none can be read (e.g. a bag recorded with an older MapperStats): a record of no scan from such
+        a bag would pass for a run that did nothing.
     """
     reader = open_bag(bag)
+    record = RunRecord(shape=point_filter.shape)
+    limiter = LogLimiter()
     scans: dict[int, RadarScanData] = {}
     stats: dict[int, ScanStats] = {}
     updates: dict[int, MapUpdates] = {}
+    refused_updates: set[int] = set()  # scans whose GridUpdate was refused: their map changes are unknown
+    n_stats_msgs = 0
+
+    def skip(topic: str, reason: str, why: str) -> None:
+        n = record.skip(topic, reason)
+        if limiter.allow(n):
+            log.warning("bag %s: skipping a %s message (%s, %d so far): %s", bag, topic, reason, n, why)
+
     try:
         present = {c.topic for c in reader.connections}
         for needed in _RECORD_TOPICS:
@@ -151,26 +204,61 @@ def run_record_from_bag(bag: str | Path, point_filter: PointFilter) -> RunRecord
                 raise BagError(f"bag {bag} has no {needed} topic; it holds {', '.join(sorted(present))}")
         conns = [c for c in reader.connections if c.topic in _RECORD_TOPICS]
         for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            n_stats_msgs += conn.topic == topics.MAPPER_STATS
+            try:
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # rosbags raises several types on bytes that do not fit the type
+                skip(conn.topic, REASON_UNDECODABLE, f"{type(exc).__name__}: {exc}")
+                continue
             try:
                 if conn.topic == topics.RADAR_SCAN:
+                    # The mapper judged the frame when it mapped the scan; its stats are the evidence.
                     scan = radar_scan_from_msg(msg, expected_frame="")
-                    scans[scan.scan_id] = scan
+                    mismatch = (
+                        map_origin_mismatch(scan.map_origin_deg, map_origin_deg)
+                        if map_origin_deg is not None else None
+                    )
+                    if mismatch is not None:
+                        skip(conn.topic, REASON_MAP_ORIGIN, mismatch)
+                    elif scan.scan_id in scans:
+                        skip(conn.topic, REASON_DUPLICATE, f"a second RadarScan of scan {scan.scan_id}")
+                    else:
+                        scans[scan.scan_id] = scan
                 elif conn.topic == topics.MAPPER_STATS:
                     s = scan_stats_from_msg(msg)
-                    stats[s.scan_id] = s
+                    if s.scan_id in stats:
+                        skip(conn.topic, REASON_DUPLICATE, f"a second MapperStats of scan {s.scan_id}")
+                    else:
+                        stats[s.scan_id] = s
                 else:
-                    sid, u = map_updates_from_msg(msg)
-                    updates[sid] = u
+                    sid, u = map_updates_from_msg(msg, shape=point_filter.shape)
+                    if sid in updates:
+                        skip(conn.topic, REASON_DUPLICATE, f"a second GridUpdate of scan {sid}")
+                    else:
+                        updates[sid] = u
             except ConversionError as exc:
-                raise BagError(f"bag {bag}: a {conn.topic} message cannot be decoded: {exc}") from exc
+                skip(conn.topic, reason_of(exc), str(exc))
+                if conn.topic == topics.GRID_UPDATES:
+                    refused_updates.add(safe_int(getattr(msg, "scan_id", None)))
     finally:
         reader.close()
-    record = RunRecord(shape=point_filter.shape)
+    if n_stats_msgs and not stats:
+        raise BagError(
+            f"bag {bag}: none of its {n_stats_msgs} {topics.MAPPER_STATS} messages can be read "
+            f"({', '.join(f'{k}: {v}' for k, v in sorted(record.skipped.items()))})"
+        )
     for sid in sorted(stats):
         if sid not in scans:
+            skip(topics.MAPPER_STATS, REASON_NO_SCAN, f"stats of scan {sid}, whose RadarScan is not usable")
+            continue
+        if sid in refused_updates and sid not in updates:
+            # Its stats say what it changed but the changes themselves are lost: leave the scan out rather
+            # than record it as a scan that changed nothing.
+            skip(topics.MAPPER_STATS, REASON_NO_UPDATES, f"stats of scan {sid}, whose updates are not usable")
             continue
         scan = scans[sid]
         observed = point_filter.apply(scan.points).cells()
         record.add(ScanLog.of(scan, stats[sid]), observed, updates.get(sid, MapUpdates.empty()))
+    if record.skipped:
+        log.warning("bag %s: %d message(s) skipped: %s", bag, sum(record.skipped.values()), record.skipped)
     return record

@@ -46,6 +46,10 @@ class RadarScanData:
         The scan's points.
     n_beams : int
         Beams cast for the scan (0 when unknown, e.g. for a scan decoded from a message).
+    map_origin_deg : (float, float) or None
+        ``(latitude, longitude)`` of the origin of the ``map`` frame the points are in, WGS84 degrees;
+        None when unknown (a scan decoded from a bag recorded before RadarScan carried it). A mapper
+        refuses a scan whose origin is not its own map's.
     """
 
     scan_id: int
@@ -60,3 +64,4 @@ class RadarScanData:
     heading_deg: float
     points: NDArray[np.void]
     n_beams: int = 0
+    map_origin_deg: tuple[float, float] | None = None

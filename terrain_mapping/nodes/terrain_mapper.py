@@ -6,9 +6,20 @@ Subscribes ``/radar/scan`` (RadarScan). For every scan it publishes ``/terrain/s
 the region of the map around the flight (the cells of the recent scans plus a margin), not the whole tile.
 The service ``~/save_map`` writes the whole map (every layer) to a GeoTIFF.
 
-Bad input never kills the node: a scan with missing PointCloud2 fields or in the wrong frame is logged
-and skipped; NaN/inf points are dropped and points outside the map ignored by the core; an empty scan
-is a valid scan with zero updates.
+Bad input never kills the node. A scan that breaks the RadarScan contract (a malformed cloud, a wrong or
+empty frame, a number out of its range; see :func:`~terrain_mapping.ros.conversions.radar_scan_from_msg`),
+that was cast in another map frame than this map's (its ``map_origin`` differs by more than
+:data:`~terrain_mapping.ros.diagnostics.MAP_ORIGIN_TOLERANCE_DEG`), or whose id does not continue the
+scans before it (a duplicate, an id that goes back, an absurd jump: see
+:class:`~terrain_mapping.ros.diagnostics.ScanSequence`) is logged, skipped and counted by reason; a gap in
+the ids is accepted and the scans in it counted as dropped. Anything else the callback raises is logged
+with its traceback and counted as ``internal_error``, never raised. NaN/inf points are dropped and points
+outside the map ignored by the core; an empty scan is a valid scan with zero updates.
+
+``/diagnostics`` (DiagnosticArray, one status ``terrain_mapper: inputs``), at most once per second of
+steady time and at shutdown: ``inputs_received``, ``inputs_rejected``, ``rejected.<reason>``,
+``scans_processed``, ``scans_skipped``, ``scans_dropped``, ``scan_id_resyncs``, ``processing_ms_mean``,
+``processing_ms_max`` (the whole scan callback: decoding, mapping and publishing, steady clock).
 """
 
 from __future__ import annotations
@@ -16,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +40,7 @@ from terrain_mapping_msgs.srv import SaveMap
 
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
 from terrain_mapping.domain.config import param, validate
-from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
+from terrain_mapping.domain.errors import ConversionError, ScenarioError, TerrainMappingError
 from terrain_mapping.domain.map_io import save_layers_geotiff
 from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
 from terrain_mapping.domain.terrain_sources import load_terrain
@@ -39,6 +51,19 @@ from terrain_mapping.ros.conversions import (
     layers_to_elevation_grid,
     mapper_stats_msg,
     radar_scan_from_msg,
+)
+from terrain_mapping.ros.diagnostics import (
+    REASON_CORE,
+    REASON_INTERNAL,
+    REASON_MAP_ORIGIN,
+    DiagnosticsReporter,
+    InputHealth,
+    LogLimiter,
+    NodeStatus,
+    ScanSequence,
+    map_origin_mismatch,
+    reason_of,
+    safe_int,
 )
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
@@ -116,7 +141,9 @@ class TerrainMapperNode(Node):
         self.scans_processed = 0
         self.scans_skipped = 0
         self.scans_dropped = 0
-        self._last_scan_id: int | None = None
+        self.health = InputHealth("terrain_mapper")
+        self.sequence = ScanSequence()
+        self._log_limit = LogLimiter()
         self._dirty = False
         self._last_elevation_wall = -np.inf
         self._footprints: deque[tuple[int, int, int, int]] = deque(maxlen=config.window_scans)
@@ -140,6 +167,7 @@ class TerrainMapperNode(Node):
         )
         self.create_service(SaveMap, topics.SAVE_MAP_SERVICE, self._on_save_map)
         self.create_timer(min(0.2, self.node_config.elevation_period_s), self._maybe_publish_elevation)
+        self.diagnostics = DiagnosticsReporter(self, self.status)
 
     def _mapper_from_source(self, config: MapperConfig) -> tuple[TerrainMapper, PostGrid]:
         source = self.node_config.terrain_source
@@ -156,16 +184,57 @@ class TerrainMapperNode(Node):
         return mapper, grid
 
     # -- scans ------------------------------------------------------------------------------------
+    @property
+    def map_origin_deg(self) -> tuple[float, float]:
+        """(latitude, longitude) of this map's ``map`` frame origin, WGS84 degrees."""
+        return (self.grid.frame.lat0_deg, self.grid.frame.lon0_deg)
+
     def _on_scan(self, msg: RadarScan) -> None:
+        t0 = time.perf_counter()
+        self.health.received += 1
+        try:
+            self._handle_scan(msg)
+        except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
+            self._skip(
+                safe_int(getattr(msg, "scan_id", None)),
+                REASON_INTERNAL,
+                f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
+            )
+        finally:
+            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+
+    def _handle_scan(self, msg: RadarScan) -> None:
         try:
             scan = radar_scan_from_msg(msg, expected_frame=self.node_config.frame_id)
+        except ConversionError as exc:
+            sid = safe_int(getattr(msg, "scan_id", None))
+            if sid >= 0:
+                self.sequence.note_refused(sid)  # it arrived: not lost, even if its id is all it had right
+            self._skip(sid, reason_of(exc), str(exc))
+            return
+        mismatch = map_origin_mismatch(scan.map_origin_deg, self.map_origin_deg)
+        if mismatch is not None:
+            self.sequence.note_refused(scan.scan_id)
+            self._skip(scan.scan_id, REASON_MAP_ORIGIN, mismatch)
+            return
+        admission = self.sequence.admit(scan.scan_id)
+        if not admission.accepted:
+            self._skip(
+                scan.scan_id,
+                admission.reason or REASON_INTERNAL,
+                f"its id does not follow the last scan mapped ({self.sequence.last})",
+            )
+            return
+        if admission.resynced:
+            self.get_logger().warning(
+                f"scan ids moved to {scan.scan_id} and stayed there: following them from this scan on"
+            )
+        self.scans_dropped += admission.lost
+        try:
             result = self.mapper.process_scan(scan.scan_id, scan.points)
         except TerrainMappingError as exc:
-            self.scans_skipped += 1
-            self.get_logger().warning(f"skipping scan {msg.scan_id}: {exc}")
-            self._note_received(int(msg.scan_id))  # skipped, not dropped: it did arrive
+            self._skip(scan.scan_id, REASON_CORE, str(exc))
             return
-        self._note_received(int(msg.scan_id))
         self.scans_processed += 1
         self._stats_pub.publish(mapper_stats_msg(result.stats, header=msg.header))
         self._updates_pub.publish(grid_update_msg(result.stats.scan_id, result.updates, header=msg.header))
@@ -175,11 +244,34 @@ class TerrainMapperNode(Node):
         if len(result.updates):
             self._dirty = True
 
-    def _note_received(self, scan_id: int) -> None:
-        """Count the scans lost before this one (a gap in the ids: the queue overflowed in realtime)."""
-        if self._last_scan_id is not None and scan_id > self._last_scan_id + 1:
-            self.scans_dropped += scan_id - self._last_scan_id - 1
-        self._last_scan_id = scan_id
+    def _skip(self, scan_id: int, reason: str, why: str) -> None:
+        """Skip one scan: count it by reason and log it (the first ones of a reason, then now and then)."""
+        self.scans_skipped += 1
+        n = self.health.reject(reason)
+        if self._log_limit.allow(n):
+            text = f"skipping scan {scan_id} ({reason}, {n} so far): {why}"
+            if reason == REASON_INTERNAL:
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(text)
+
+    # -- diagnostics ------------------------------------------------------------------------------
+    def status(self) -> NodeStatus:
+        """The node's status for ``/diagnostics`` (see the module docstring for the keys)."""
+        return self.health.status(
+            {
+                "scans_processed": self.scans_processed,
+                "scans_skipped": self.scans_skipped,
+                "scans_dropped": self.scans_dropped,
+                "scan_id_resyncs": self.sequence.resyncs,
+            },
+            problems=self.scans_dropped,
+        )
+
+    def destroy_node(self) -> None:
+        """Publish the last diagnostics report, then destroy the node."""
+        self.diagnostics.final()
+        super().destroy_node()
 
     # -- elevation --------------------------------------------------------------------------------
     def region(self) -> tuple[slice, slice]:
@@ -212,13 +304,22 @@ class TerrainMapperNode(Node):
             self._dirty
             and time.monotonic() - self._last_elevation_wall >= self.node_config.elevation_period_s
         ):
-            self.publish_elevation()
+            try:
+                self.publish_elevation()
+            except Exception as exc:  # a timer callback never raises either: log it, try again next time
+                self._dirty = False
+                self.get_logger().error(
+                    f"could not publish {topics.ELEVATION}: {type(exc).__name__}: {exc}\n"
+                    f"{traceback.format_exc()}"
+                )
 
     def _on_save_map(self, request: SaveMap.Request, response: SaveMap.Response) -> SaveMap.Response:
         try:
             path = save_map_geotiff(request.path, self.mapper, self.grid)
-        except (TerrainMappingError, OSError, ValueError) as exc:
+        except Exception as exc:  # whatever the path or the disk does, the service answers and lives on
             response.success, response.message = False, f"could not save the map to {request.path!r}: {exc}"
+            if not isinstance(exc, (TerrainMappingError, OSError, ValueError)):
+                self.get_logger().error(f"save_map: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
             return response
         response.success, response.message = True, f"wrote {path} ({self.grid.rows} x {self.grid.cols} posts)"
         return response

@@ -8,7 +8,8 @@ not miss a message even when matched a moment late ask for that history: the ``r
 ``loop`` links of the lockstep cycle (the controller's stats, the radar's commands), which would
 otherwise stall the loop when scan 0's stats beat discovery. A plain ``subscriber`` is volatile, so it
 matches any publisher (a real radar driver included) and never processes a message twice.
-``/terrain/elevation`` keeps one message: it is the latched map.
+``/terrain/elevation`` keeps one message: it is the latched map. ``/diagnostics`` (at most 1 Hz per node)
+is not per scan: a lockstep run does not wait for it, and bags recorded before it existed lack it.
 
 This module imports rclpy only inside :func:`qos_for_topic`, so the names and types can be read (by the
 bag reader, the pure loop) without ROS.
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
 __all__ = [
     "AZIMUTH_COMMAND",
     "CLOCK",
+    "DIAGNOSTICS",
     "ELEVATION",
     "GRID_UPDATES",
     "HISTORY_DEPTH",
@@ -50,6 +52,8 @@ GRID_UPDATES = "/terrain/grid_updates"
 ELEVATION = "/terrain/elevation"
 AZIMUTH_COMMAND = "/scan_controller/command"
 CLOCK = "/clock"
+#: Every node's health (inputs rejected by reason, scans processed / skipped / dropped, processing time).
+DIAGNOSTICS = "/diagnostics"
 #: The mapper's service that writes the whole map to a GeoTIFF (private to the node).
 SAVE_MAP_SERVICE = "~/save_map"
 
@@ -62,6 +66,7 @@ TOPIC_TYPES: dict[str, str] = {
     ELEVATION: "terrain_mapping_msgs/msg/ElevationGrid",
     AZIMUTH_COMMAND: "terrain_mapping_msgs/msg/AzimuthCommand",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 #: Topics with one message per scan in lockstep; a lockstep run is over when the recorder holds all of

@@ -23,7 +23,7 @@ from terrain_mapping.ros.bag_types import open_bag
 from ..helpers import run_lockstep_graph, small_scenario_fixtures, without_runtime
 from ..ros_helpers import ros_session, spin_until
 
-PER_SCAN_TOPICS = sorted(set(topics.TOPIC_TYPES) - {topics.ELEVATION})
+PER_SCAN_TOPICS = sorted(set(topics.TOPIC_TYPES) - {topics.ELEVATION, topics.DIAGNOSTICS})
 
 
 scenario, terrain = small_scenario_fixtures()
@@ -48,6 +48,9 @@ def test_the_bag_holds_every_topic_with_one_message_per_scan(scenario, recorded)
     for topic in PER_SCAN_TOPICS:
         assert counts[topic] == scenario.scans, topic
     assert counts[topics.ELEVATION] >= 1
+    # each node reports as it starts (the recorder gets it from the publisher's history), then every second
+    reporters = {m.status[0].hardware_id for m in decoded[topics.DIAGNOSTICS]}
+    assert reporters == {"radar_sim", "terrain_mapper", "scan_controller"}
     assert {t: len(v) for t, v in decoded.items()} == counts
     assert counts == recorded.message_counts
     assert [m.scan_id for m in decoded[topics.RADAR_SCAN]] == list(range(scenario.scans))

@@ -1,4 +1,7 @@
-"""The committed example bag still opens, holds the graph's topics, and replays deterministically."""
+"""The committed example bag still opens, holds the graph's topics, and replays deterministically.
+
+It predates /diagnostics and RadarScan's map origin: it replays with the origin unknown (accepted).
+"""
 
 from __future__ import annotations
 
@@ -23,7 +26,9 @@ def test_the_example_bag_holds_every_topic_of_the_graph_with_one_message_per_sca
         types = {c.topic: c.msgtype for c in reader.connections}
     finally:
         reader.close()
-    assert set(counts) == set(topics.TOPIC_TYPES) and types == topics.TOPIC_TYPES
+    # The bag was recorded before /diagnostics existed: it holds every other topic of the graph.
+    recorded_then = {t: ty for t, ty in topics.TOPIC_TYPES.items() if t != topics.DIAGNOSTICS}
+    assert set(counts) == set(recorded_then) and types == recorded_then
     for topic in topics.PER_SCAN_TOPICS:
         assert counts[topic] == 24, topic
     with open(next(BAG.glob("*.mcap")), "rb") as f:
@@ -37,7 +42,7 @@ def test_the_example_bag_replays_deterministically_through_both_rules():
     world = build_world(scenario)
     first = replay_bag(BAG, scenario, world=world)
     second = replay_bag(BAG, scenario, world=build_world(scenario, world.terrain))
-    assert len(first.scans) == len(second.scans) == 24
+    assert len(first.scans) == len(second.scans) == 24 and first.skipped == {}
     assert [s.stats.cells_updated for s in first.scans] == [s.stats.cells_updated for s in second.scans]
     rows1, cols1, _, new1 = first.all_updates()
     rows2, cols2, _, new2 = second.all_updates()

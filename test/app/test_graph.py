@@ -77,9 +77,9 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
         scenario, tmp_path, processes=True, world=build_world(scenario, terrain=terrain), timeout_s=120
     )
     assert not run.interrupted
-    assert run.message_counts == lockstep_run.message_counts | {
-        topics.ELEVATION: run.message_counts[topics.ELEVATION]
-    }
+    # The latched map and the diagnostics go out on the wall clock: their counts depend on the layout.
+    wall_clocked = {t: run.message_counts[t] for t in (topics.ELEVATION, topics.DIAGNOSTICS)}
+    assert run.message_counts == lockstep_run.message_counts | wall_clocked
     m_proc = compute_metrics(run.record.metrics_input(terrain.preload, truth))
     m_one = compute_metrics(lockstep_run.record.metrics_input(terrain.preload, truth))
     assert set(m_proc) == set(m_one)
