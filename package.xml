@@ -14,6 +14,7 @@
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>rosgraph_msgs</depend>
+  <depend>diagnostic_msgs</depend>
   <depend>terrain_mapping_msgs</depend>
 
   <!-- Python libraries the code imports at run time (rosdep keys; this repository installs them from
@@ -28,6 +29,8 @@
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <!-- Only the tests and the checks import these. -->
   <test_depend>python3-pytest</test_depend>

@@ -14,7 +14,7 @@ KEYS = {"PIL": "python3-pil", "yaml": "python3-yaml", "sklearn": "python3-sklear
         "mcap_ros2": "python3-mcap-ros2-support"}
 #: ROS packages: the import name is the package name.
 ROS = {"rclpy", "rcl_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs", "rosgraph_msgs",
-       "terrain_mapping_msgs"}
+       "diagnostic_msgs", "terrain_mapping_msgs"}
 
 
 def rosdep_key(module: str) -> str:
