@@ -1,12 +1,20 @@
-"""The ``terrain-mapping`` command (DESIGN §9): demo, run, replay, experiment.
+"""The ``terrain-mapping`` command (DESIGN §9): demo, run, replay, experiment, sweep.
 
     terrain-mapping demo [--out DIR] [--processes]
     terrain-mapping run --config SCENARIO.yaml --out DIR [--processes] [--no-ros] [--set KEY=VALUE ...]
-    terrain-mapping replay BAG --out DIR [--config SCENARIO.yaml] [--set KEY=VALUE ...]
+    terrain-mapping replay BAG --out DIR [--config SCENARIO.yaml] [--skip-damaged] [--set KEY=VALUE ...]
     terrain-mapping experiment NAME --out DIR
+    terrain-mapping sweep SPEC.yaml --out DIR [--workers N | --scheduler ADDRESS]
 
 ``--set section.key=value`` overrides one scenario parameter (YAML syntax for the value), e.g.
 ``--set mapper.update_rule=fuse --set radar.uncertainty=false``.
+
+Exit codes: 0 done; 1 a sweep with failed runs; 2 bad input or a run that could not go on (the message
+names the file, key, parameter, folder or clash); 128 + the signal for a run stopped by a signal — 130
+for SIGINT (Ctrl-C), 143 for SIGTERM, 129 for SIGHUP — with the bag closed and readable. A second
+signal skips writing the report of the interrupted run. Graph runs use ``ROS_DOMAIN_ID`` when it is
+set, and otherwise a domain no other DDS participant on this machine uses
+(:func:`terrain_mapping.app.graph.free_domain_id`).
 """
 
 from __future__ import annotations
@@ -14,9 +22,11 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 import time
 from pathlib import Path
+from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 import yaml
@@ -81,15 +91,50 @@ def _print_summary(
 
 
 #: Exit code of a run stopped by Ctrl-C (128 + SIGINT), as for any interrupted command.
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 128 + signal.SIGINT
+#: Exit code of bad input, or of a run that could not go on (the message says why).
+EXIT_ERROR = 2
 
 
-def _run(scenario: Scenario, out: Path, *, processes: bool, no_ros: bool) -> tuple[dict[str, Any], bool]:
-    """Run ``scenario`` and write its outputs; returns (metrics, whether Ctrl-C cut the run short)."""
+class SignalExit(KeyboardInterrupt):
+    """SIGTERM or SIGHUP outside a graph run: leave like Ctrl-C does, with exit code 128 + the signal."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_signal_exit(signum: int, frame: FrameType | None) -> None:
+    del frame
+    raise SignalExit(signum)
+
+
+def _exit_code_of(signum: int | None) -> int:
+    return 128 + (signum or signal.SIGINT)
+
+
+def _ros_domain_id() -> int | None:
+    """The user's ``ROS_DOMAIN_ID`` (None: rcl reads it), or else a domain free on this machine."""
+    if os.environ.get("ROS_DOMAIN_ID", "").strip():
+        return None
+    from terrain_mapping.app.graph import free_domain_id
+
+    domain = free_domain_id()
+    print(f"ROS domain {domain} (free on this machine; set ROS_DOMAIN_ID to choose one)")
+    return domain
+
+
+#: What a run returns to its command: metrics (None when not written) and the signal that stopped it.
+RunResult = tuple[dict[str, Any] | None, int | None]
+
+
+def _run(scenario: Scenario, out: Path, *, processes: bool, no_ros: bool) -> RunResult:
+    """Run ``scenario`` and write its outputs; returns (metrics, the signal that cut the run short)."""
     from terrain_mapping.app.closed_loop import build_world, run_closed_loop
-    from terrain_mapping.app.run_report import write_run_outputs
+    from terrain_mapping.app.run_report import check_output_dir, write_run_outputs
 
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_dir(out)
+    domain = None if no_ros else _ros_domain_id()
     print(
         f"scenario {scenario.name}: {scenario.terrain['source']}, {scenario.scans} scans, "
         f"method {scenario.mapper.method}/{scenario.mapper.update_rule}, mode {scenario.mode}"
@@ -101,7 +146,7 @@ def _run(scenario: Scenario, out: Path, *, processes: bool, no_ros: bool) -> tup
     bar = ProgressBar("scans", scenario.scans)
     t0 = time.monotonic()
     info: dict[str, Any] = {"layout": "no ROS" if no_ros else ("processes" if processes else "one process")}
-    interrupted = False
+    stopped_by = None
     try:
         if no_ros:
             record = run_closed_loop(scenario, world, progress=bar)
@@ -109,29 +154,38 @@ def _run(scenario: Scenario, out: Path, *, processes: bool, no_ros: bool) -> tup
         else:
             from terrain_mapping.app.graph import run_graph
 
-            run = run_graph(scenario, out, processes=processes, world=world, progress=bar)
+            run = run_graph(scenario, out, processes=processes, world=world, progress=bar, domain_id=domain)
             record, wall = run.record, run.wall_s
             info.update(
                 bag=str(run.bag_dir),
                 message_counts=run.message_counts,
                 interrupted=run.interrupted,
                 scans_dropped=run.scans_dropped,
+                ros_domain_id=run.domain_id,
             )
-            interrupted = run.interrupted
             if run.interrupted:
+                stopped_by = run.stop_signal
+                name = signal.Signals(run.stop_signal).name if run.stop_signal else "a signal"
+                bar.close()
                 print(
-                    f"\ninterrupted: the bag {run.bag_dir} is closed and holds "
+                    f"\ninterrupted by {name}: the bag {run.bag_dir} is closed and holds "
                     f"{sum(run.message_counts.values())} messages",
                     file=sys.stderr,
                 )
+                if run.signals_received > 1:
+                    print("a second signal: the interrupted run's report is not written", file=sys.stderr)
+                    return None, stopped_by
     finally:
         bar.close()
     info["wall_s"] = wall
     info["scans_completed"] = len(record.scans)
+    # What the run skipped (bad messages, by topic and reason) and where the flight left the map.
+    info["messages_skipped"] = dict(record.skipped)
+    info["flight_leaves_map_at_scan"] = world.off_map_scan
     metrics = write_run_outputs(out, scenario, terrain=world.terrain, record=record, extra=info)
     sim_s = len(record.scans) * scenario.radar.scan_period_s
     _print_summary(metrics, out, wall_s=wall, sim_s=sim_s)
-    return metrics, interrupted
+    return metrics, stopped_by
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -143,9 +197,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
     out = Path(args.out)
-    paper, interrupted = _run(scenario, out, processes=args.processes, no_ros=False)
-    if interrupted:
-        return EXIT_INTERRUPTED
+    paper, stopped_by = _run(scenario, out, processes=args.processes, no_ros=False)
+    if stopped_by is not None or paper is None:
+        return _exit_code_of(stopped_by)
     if args.no_compare:
         return 0
     # The same recorded scans through our `fuse` rule, for comparison with the paper's `replace`.
@@ -172,26 +226,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from terrain_mapping.app.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
-    _, interrupted = _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
-    return EXIT_INTERRUPTED if interrupted else 0
+    _, stopped_by = _run(scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros)
+    return 0 if stopped_by is None else _exit_code_of(stopped_by)
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from terrain_mapping.app.closed_loop import build_world
     from terrain_mapping.app.replay import replay_bag, scenario_from_bag
-    from terrain_mapping.app.run_report import write_run_outputs
+    from terrain_mapping.app.run_report import check_output_dir, write_run_outputs
     from terrain_mapping.app.scenario import load_scenario
+    from terrain_mapping.ros.bag_types import reading_around_damage
 
     bag = Path(args.bag)
     scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
     scenario = _apply_sets(scenario, args.set)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(args.out)
     world = build_world(scenario)
     bar = ProgressBar("replayed scans", 1)
     t0 = time.monotonic()
     try:
-        record = replay_bag(bag, scenario, world=world, progress=bar)
+        # The bag's checksums are verified as it is opened: a damaged bag is refused, naming the damaged
+        # topics and times, unless --skip-damaged asks to replay what is intact.
+        with reading_around_damage(args.skip_damaged):
+            record = replay_bag(bag, scenario, world=world, progress=bar)
     finally:
         bar.close()
     wall = time.monotonic() - t0
@@ -218,10 +275,17 @@ EXPERIMENT_NAMES = ("table5", "table6", "table7", "table9", "fuse")
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
+    from terrain_mapping.app.run_report import check_output_dir
     from terrain_mapping.experiments import run_experiment
 
-    run_experiment(args.name, Path(args.out))
+    run_experiment(args.name, check_output_dir(args.out))
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from terrain_mapping.app.sweep import sweep_command
+
+    return sweep_command(args.spec, Path(args.out), workers=args.workers, scheduler=args.scheduler)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -270,6 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("bag", help="rosbag2 directory (or .mcap file with --config)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--config", help="scenario YAML (default: the scenario recorded in the bag)")
+    p.add_argument(
+        "--skip-damaged",
+        action="store_true",
+        help="replay the intact messages of a bag whose checksums show damage (default: refuse it)",
+    )
     add_sets(p)
     p.set_defaults(func=_cmd_replay)
 
@@ -279,6 +348,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", choices=EXPERIMENT_NAMES)
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser(
+        "sweep", help="run the cartesian product of a sweep spec's axes as Dask tasks (pure loop, no ROS)"
+    )
+    p.add_argument("spec", help="sweep YAML (see config/sweeps/example.yaml)")
+    p.add_argument("--out", required=True, help="output directory; the same command again resumes the sweep")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="local worker processes, one thread each (default: the CPUs of this machine)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on a running Dask cluster instead, e.g. tcp://10.0.0.5:8786")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 
@@ -290,14 +371,35 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="[%(levelname)s] [%(name)s]: %(message)s",
     )
+    # SIGTERM and SIGHUP end the command as Ctrl-C does (no traceback, 128 + the signal); during a graph
+    # run the runner replaces these handlers with its own, which close the bag first.
+    previous = _install_exit_handlers()
     try:
         return int(args.func(args) or 0)
     except TerrainMappingError as exc:
         print(f"terrain-mapping: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("terrain-mapping: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_ERROR
+    except OSError as exc:  # a file the checks could not foresee (e.g. the disk filled up meanwhile)
+        print(f"terrain-mapping: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, SignalExit) else signal.SIGINT
+        print(f"terrain-mapping: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+        return _exit_code_of(signum)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _install_exit_handlers() -> dict[int, Any]:
+    """SIGTERM/SIGHUP → :class:`SignalExit` (main thread only); returns the handlers they replaced."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    # An ignored signal stays ignored (``nohup`` ignores SIGHUP so that the run outlives the terminal).
+    wanted = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
+    return {sig: signal.signal(sig, _raise_signal_exit) for sig in wanted}
 
 
 if __name__ == "__main__":

@@ -9,9 +9,23 @@ Two layouts, one protocol:
   child that dies is reported with its exit code and log, the others are stopped, and the run fails with
   a :class:`GraphError`; nothing is left running.
 
-Either way the bag is closed in a ``finally`` block, so Ctrl-C (SIGINT) leaves a closed, readable bag
-holding every message received before it. The run's record is then read back from the bag, so metrics
-do not depend on the layout.
+Signals. While the graph runs, SIGINT, SIGTERM and SIGHUP are only *noted*
+(:class:`~terrain_mapping.ros.node_main.StopSignals`): the spin loop sees the note at its next turn
+(≤ 50 ms), then the bag is closed, the node processes are stopped (a second signal cuts their grace
+short, it never cuts the closing of the bag) and the nodes are destroyed before their context is shut
+down, each rclpy call of the teardown guarded. So one or two signals leave a closed, readable bag
+holding every message received before them, and the run reports which signal stopped it. A node
+process dies with this process even on SIGKILL (it asks Linux for that itself, see
+:func:`~terrain_mapping.ros.node_main.die_with_supervisor`).
+
+Other failures end the run with a :class:`GraphError` and the bag closed all the same: a node that died,
+a bag write that failed (disk full: the bag ends at its last complete message), or another graph on the
+same ROS domain (:class:`DomainWatch`: a publisher on the graph's topics that is not one of its nodes,
+one of its node names twice, or a publisher that never says whose it is; in one process also more scans
+recorded than its radar published). :func:`free_domain_id` finds a domain no participant on this machine
+uses, for runs whose user did not choose one.
+
+The run's record is then read back from the bag, so metrics do not depend on the layout.
 """
 
 from __future__ import annotations
@@ -19,12 +33,16 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import random
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +52,7 @@ import yaml
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from radar_sim.node import RadarSimNode, SimConfig
 from scan_controller.node import ScanControllerNode
@@ -44,8 +63,9 @@ from terrain_mapping.app.scenario import Scenario
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
+from terrain_mapping.ros.node_main import SUPERVISOR_PID_ENV, StopSignals, quietly
 
-__all__ = ["GraphError", "GraphRun", "run_graph"]
+__all__ = ["DomainWatch", "GraphError", "GraphRun", "domain_in_use", "free_domain_id", "run_graph"]
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +73,8 @@ ProgressFn = Callable[[int, int], None]
 
 
 class GraphError(TerrainMappingError):
-    """The graph could not run to the end (a node died, a deadline passed)."""
+    """The graph could not run to the end (a node died, the bag could not be written, another graph shares
+    the domain, a deadline passed)."""
 
 
 @dataclass
@@ -66,13 +87,144 @@ class GraphRun:
     interrupted: bool
     message_counts: dict[str, int]
     scans_dropped: int = 0
+    #: The signal that stopped the run (``interrupted``), and how many stop signals arrived in all.
+    stop_signal: int | None = None
+    signals_received: int = 0
+    domain_id: int | None = None
+
+
+#: The graph's own node names (the recorder's included); any other publisher on its topics is foreign.
+RECORDER_NODE = "bag_recorder"
+GRAPH_NODES = frozenset({"radar_sim", "terrain_mapper", "scan_controller", RECORDER_NODE})
+
+#: How long a run in one process listens before its nodes join the domain (s): enough for another
+#: graph's publishers on this machine to be discovered and replay their history to the recorder.
+LISTEN_FIRST_S = 0.3
+
+#: Domains a run may pick for itself: 0 stays the default domain of everything else on the machine, and
+#: up to 101 every RTPS port (7400 + 250 d + ...) stays below Linux's ephemeral range (32768 and up).
+FREE_DOMAIN_CANDIDATES = range(1, 102)
+
+
+def domain_in_use(domain: int, *, participants: int = 16) -> bool:
+    """Whether a DDS participant on this machine uses ROS domain ``domain``.
+
+    Every RTPS participant (Fast DDS, Cyclone DDS) binds the unicast discovery port of its domain and
+    participant index, ``7410 + 250 domain + 2 index`` (the RTPS default port mapping), so a port that
+    cannot be bound means a participant is there. Only this machine is seen — which is all that
+    matters with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, the default of ``terrain-mapping``.
+    """
+    base = 7400 + 250 * domain
+    ports = [base] + [base + 10 + 2 * p for p in range(participants)]  # multicast, then unicast
+    for port in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("", port))
+            except OSError:
+                return True
+    return False
+
+
+def free_domain_id(candidates: range | list[int] | None = None) -> int:
+    """A ROS domain id that no participant on this machine uses (:func:`domain_in_use`).
+
+    Each process probes the candidates in its own order (shuffled, seeded by its pid), so two runs
+    started together rarely settle on the same free domain even where many are taken (and if they do,
+    :class:`DomainWatch` stops both).
+
+    Raises
+    ------
+    GraphError
+        Every candidate is in use.
+    """
+    cands = list(candidates if candidates is not None else FREE_DOMAIN_CANDIDATES)
+    for domain in random.Random(os.getpid()).sample(cands, len(cands)):
+        if not domain_in_use(domain):
+            return domain
+    raise GraphError(
+        f"no free ROS domain among {min(cands)}–{max(cands)} on this machine; set ROS_DOMAIN_ID to choose one"
+    )
+
+
+#: The node name rmw reports for an endpoint whose node it has not learnt yet (discovery is in two steps:
+#: the DDS endpoint first, the ROS node it belongs to a moment later).
+_UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+class DomainWatch:
+    """Watches the graph's topics, from ``node``, for publishers of another graph on the same domain.
+
+    The graph's topics have publishers from its own nodes only, one each. :meth:`clash` reports a
+    publisher from another node name, or one of the graph's node names publishing twice on a topic
+    (another run of the same graph). Discovery comes in two steps (the DDS endpoint, then the ROS node
+    it belongs to), so a publisher of unknown node is given ``unknown_grace_s`` to say whose it is; one
+    that never does (a bare DDS writer), or that goes away still unnamed, is foreign: the graph's own
+    publishers do not go away while it runs (a run that stopped within a second of meeting this one is
+    caught by that).
+    """
+
+    def __init__(self, node: Node, *, unknown_grace_s: float = 5.0) -> None:
+        self.node = node
+        self.unknown_grace_s = unknown_grace_s
+        self._unknown_since: dict[tuple[str, tuple[int, ...]], float] = {}
+
+    def clash(self) -> str | None:
+        """Why the graph shares its ROS domain with another graph, or None."""
+        now = time.monotonic()
+        unknown_now = set()
+        present = set()
+        for topic in topics.TOPIC_TYPES:
+            try:
+                infos = self.node.get_publishers_info_by_topic(topic)
+            except Exception:  # the context is going away: nothing more to check
+                return None
+            known = [i for i in infos if i.node_name != _UNKNOWN_NODE]
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known]
+            foreign = sorted({n for n in names if n not in {f"/{g}" for g in GRAPH_NODES}})
+            twice = sorted(n for n, k in Counter(names).items() if k > 1)
+            unnamed = 0
+            for info in infos:
+                key = (topic, tuple(info.endpoint_gid))
+                present.add(key)
+                if info.node_name == _UNKNOWN_NODE:
+                    unknown_now.add(key)
+                    unnamed += now - self._unknown_since.setdefault(key, now) > self.unknown_grace_s
+            if foreign or twice or unnamed:
+                if foreign:
+                    why = f"publishers from outside this graph: {', '.join(foreign)}"
+                elif twice:
+                    why = f"{', '.join(twice)} publish{'es' if len(twice) == 1 else ''} on it twice"
+                else:
+                    why = f"{unnamed} publisher(s) whose node stayed unknown for {self.unknown_grace_s:g} s"
+                return self.message(topic, f"{len(infos)} publisher(s) ({why})")
+        gone = sorted({topic for topic, _gid in set(self._unknown_since) - present})
+        if gone:
+            return self.message(gone[0], "had a publisher that went away before its node was known")
+        for key in set(self._unknown_since) - unknown_now:  # named since: judged by name from now on
+            del self._unknown_since[key]
+        return None
+
+    def message(self, topic: str, what: str) -> str:
+        """The clash message: the domain, the topic and ``what`` was seen on it, and what to do."""
+        try:
+            domain = f" {self.node.context.get_domain_id()}"
+        except Exception:  # the context is already gone: the message still says what happened
+            domain = ""
+        return (
+            f"ROS domain{domain} is shared with another graph: {topic} has {what}; another "
+            "terrain-mapping run or ROS node uses this domain. Stop it, or give this run a domain of its own "
+            "(set ROS_DOMAIN_ID, or unset it to let terrain-mapping pick a free one)"
+        )
 
 
 def _prepare_bag_dir(out_dir: Path) -> Path:
     bag_dir = out_dir / "bag"
-    if bag_dir.exists():
-        shutil.rmtree(bag_dir)  # a run's outputs are replaced as a whole
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        if bag_dir.exists():
+            shutil.rmtree(bag_dir)  # a run's outputs are replaced as a whole
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GraphError(f"cannot prepare the bag folder {bag_dir}: {exc.strerror or exc}") from exc
     return bag_dir
 
 
@@ -94,32 +246,46 @@ def run_graph(
     world: World | None = None,
     progress: ProgressFn | None = None,
     timeout_s: float = 600.0,
+    domain_id: int | None = None,
 ) -> GraphRun:
     """Run ``scenario`` through the ROS graph, record everything to ``out_dir/bag`` and read it back.
+
+    Parameters
+    ----------
+    domain_id : int, optional
+        The ROS domain of the graph (its nodes' processes too); default: ``ROS_DOMAIN_ID`` as rcl reads it.
+
+    A stop signal (SIGINT, SIGTERM, SIGHUP) ends the run early with ``interrupted`` set; the record then
+    holds the scans recorded before it.
 
     Raises
     ------
     GraphError
-        A node process died, or the run did not finish within ``timeout_s``.
+        A node process died, the bag could not be written, another graph shares the domain, or the run
+        did not finish within ``timeout_s``. The bag is closed first.
     """
     out_dir = Path(out_dir)
     bag_dir = _prepare_bag_dir(out_dir)
     world = world or build_world(scenario)
     scans = scenario.scans if scenario.mode == "lockstep" else _realtime_scans(scenario)
     custom = {"scenario": scenario.to_yaml(), "layout": "processes" if processes else "one process"}
-    plan = _Plan(scenario=scenario, world=world, out_dir=out_dir, bag_dir=bag_dir, scans=scans,
-                 custom=custom, progress=progress, timeout_s=timeout_s)
     t0 = time.monotonic()
-    interrupted, counts, dropped = _run_processes(plan) if processes else _run_in_process(plan)
+    with StopSignals() as stop:
+        plan = _Plan(scenario=scenario, world=world, out_dir=out_dir, bag_dir=bag_dir, scans=scans,
+                     custom=custom, progress=progress, timeout_s=timeout_s, stop=stop, domain_id=domain_id)
+        outcome = _run_processes(plan) if processes else _run_in_process(plan)
     wall = time.monotonic() - t0
     record = run_record_from_bag(bag_dir, world.point_filter)
     return GraphRun(
         record=record,
         bag_dir=bag_dir,
         wall_s=wall,
-        interrupted=interrupted,
-        message_counts=counts,
-        scans_dropped=dropped,
+        interrupted=stop.requested,
+        message_counts=outcome.counts,
+        scans_dropped=outcome.dropped,
+        stop_signal=stop.first,
+        signals_received=len(stop.received),
+        domain_id=outcome.domain_id,
     )
 
 
@@ -135,51 +301,152 @@ class _Plan:
     custom: dict[str, str]
     progress: ProgressFn | None
     timeout_s: float
+    stop: StopSignals
+    domain_id: int | None = None
+
+
+@dataclass
+class _Outcome:
+    counts: dict[str, int]
+    dropped: int = 0
+    domain_id: int | None = None
+
+
+class _Stopped(Exception):
+    """A stop signal was noted: the run winds down (raised by the loop itself, never by a handler)."""
 
 
 #: Why the graph cannot go on (a node died, the radar gave up), or None while all is well.
 AliveCheck = Callable[[], str | None]
 
 
-def _spin_until_done(
-    executor: SingleThreadedExecutor,
-    recorder: BagRecorder,
-    plan: _Plan,
-    *,
-    alive: AliveCheck,
-) -> None:
+class _Watch:
+    """The checks of every turn of a spin loop: stop signal, node health, bag writes, domain clash."""
+
+    CLASH_PERIOD_S = 0.5
+
+    def __init__(self, plan: _Plan, recorder: BagRecorder, *, node: Node, alive: AliveCheck) -> None:
+        self.plan, self.recorder, self.alive = plan, recorder, alive
+        self.domain = DomainWatch(node)
+        self._next_clash = 0.0
+
+    def check(self) -> None:
+        """Raise :class:`_Stopped` or :class:`GraphError` when the run must end now."""
+        if self.plan.stop.requested:
+            raise _Stopped
+        if self.recorder.failure is not None:
+            raise GraphError(
+                f"recording stopped: {self.recorder.failure}. The run is stopped; the bag "
+                f"{self.plan.bag_dir} is closed at its last complete message"
+            )
+        problem = self.alive()
+        if problem:
+            raise GraphError(problem)
+        if time.monotonic() >= self._next_clash:
+            self.check_clash()
+
+    def check_clash(self) -> None:
+        self._next_clash = time.monotonic() + self.CLASH_PERIOD_S
+        clash = self.domain.clash()
+        if clash:
+            raise GraphError(clash)
+
+
+def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watch) -> None:
     scans, progress, timeout_s = plan.scans, plan.progress, plan.timeout_s
+    recorder = watch.recorder
     deadline = time.monotonic() + timeout_s
     last = -1
     while not _finished(recorder, scans):
+        watch.check()
         executor.spin_once(timeout_sec=0.05)
         done = recorder.counts[topics.MAPPER_STATS]
         if progress is not None and done != last:
             progress(min(done, scans), scans)
             last = done
-        problem = alive()
-        if problem:
-            raise GraphError(problem)
         if time.monotonic() > deadline:
             raise GraphError(
                 f"the graph did not finish {scans} scans within {timeout_s:.0f} s "
                 f"(received {recorder.counts})"
             )
+    watch.check_clash()  # a clash in the last turns would otherwise pass unnoticed
 
 
-def _run_in_process(plan: _Plan) -> tuple[bool, dict[str, int], int]:
-    scenario, world, scans = plan.scenario, plan.world, plan.scans
+def _init_context(plan: _Plan) -> Context:
     context = Context()
-    rclpy.init(context=context, args=[])
+    # No rclpy signal handlers: ours only note a stop (see the module's docstring).
+    rclpy.init(context=context, args=[], domain_id=plan.domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+def _close_bag(recorder: BagRecorder | None) -> str | None:
+    """Close the bag; never raises. Returns why it could not be closed, or None."""
+    if recorder is None:
+        return None
+    try:
+        recorder.close()
+    except TerrainMappingError as exc:
+        return str(exc)
+    return None
+
+
+def _teardown_ros(executor: SingleThreadedExecutor, nodes: list[Node], context: Context) -> None:
+    """Executor, nodes, then the context, in that order, each step guarded; never raises."""
+    quietly("shutting the executor down", executor.shutdown)
+    for node in nodes:
+        quietly("destroying a node", node.destroy_node)
+    quietly("shutting the context down", lambda: rclpy.try_shutdown(context=context))
+
+
+def _after_teardown(bag_problem: str | None) -> None:
+    """Raise the bag's close failure, unless another error is already on its way (then log it)."""
+    if bag_problem is None:
+        return
+    if sys.exc_info()[1] is not None:
+        log.error("%s", bag_problem)
+        return
+    raise GraphError(bag_problem)
+
+
+def _run_in_process(plan: _Plan) -> _Outcome:
+    scenario, world, scans = plan.scenario, plan.world, plan.scans
+    context = _init_context(plan)
+    domain = context.get_domain_id()
     executor = SingleThreadedExecutor(context=context)
     nodes: list[Node] = []
     recorder = None
-    interrupted = False
     dropped = 0
     try:
-        rec_node = Node("bag_recorder", context=context)
+        rec_node = Node(RECORDER_NODE, context=context)
         nodes.append(rec_node)
         recorder = BagRecorder(rec_node, plan.bag_dir, custom_data=plan.custom)
+        rec = recorder
+        executor.add_node(rec_node)
+        radar: RadarSimNode | None = None
+
+        def alive() -> str | None:
+            if radar is not None and radar.failed:
+                return "radar_sim gave up waiting for a command (see the log above)"
+            # Every scan recorded was published by this radar, unless another graph's radar is here too:
+            # exact in one process, and faster than discovery can name the other run's nodes.
+            published = radar.next_scan if radar is not None else 0
+            if rec.counts[topics.RADAR_SCAN] > published:
+                return watch.domain.message(
+                    topics.RADAR_SCAN,
+                    f"{rec.counts[topics.RADAR_SCAN]} scans recorded but {published} published by this "
+                    "graph's radar",
+                )
+            return None
+
+        watch = _Watch(plan, recorder, node=rec_node, alive=alive)
+        # Listen before joining: another graph's history reaches the recorder in this time, so a run
+        # that would clash stops before its nodes answer the other graph's scans.
+        listen_until = time.monotonic() + LISTEN_FIRST_S
+        while time.monotonic() < listen_until:
+            watch.check()
+            executor.spin_once(timeout_sec=0.02)
+        watch.check_clash()
         realtime = scenario.mode == "realtime"
         mapper_node = TerrainMapperNode(
             mapper=world.mapper,
@@ -187,51 +454,49 @@ def _run_in_process(plan: _Plan) -> tuple[bool, dict[str, int], int]:
             context=context,
             node_config=MapNodeConfig(scan_queue_depth=1 if realtime else 1000),
         )
+        nodes.append(mapper_node)
         controller = ScanControllerNode(config=scenario.controller, context=context)
+        nodes.append(controller)
         radar = RadarSimNode(
             model=world.radar,
             context=context,
             sim_config=SimConfig(mode=scenario.mode, scans=scans, wait_for_subscribers=2),
         )
-        nodes += [mapper_node, controller, radar]
-        for node in nodes:
+        nodes.append(radar)
+        for node in (mapper_node, controller, radar):
             executor.add_node(node)
 
-        def alive() -> str | None:
-            return "radar_sim gave up waiting for a command (see the log above)" if radar.failed else None
-
+        sim = radar
         if realtime:
             _spin_realtime(
                 executor,
                 plan,
-                alive,
-                published=lambda: radar.next_scan,
-                answered=lambda: recorder.counts[topics.MAPPER_STATS] + mapper_node.scans_dropped,
+                watch,
+                published=lambda: sim.next_scan,
+                answered=lambda: rec.counts[topics.MAPPER_STATS] + mapper_node.scans_dropped,
             )
         else:
-            _spin_until_done(executor, recorder, plan, alive=alive)
+            _spin_until_done(executor, plan, watch)
         mapper_node.publish_elevation()
         before = recorder.counts[topics.ELEVATION]
         deadline = time.monotonic() + 2.0
         while recorder.counts[topics.ELEVATION] <= before and time.monotonic() < deadline:
+            watch.check()
             executor.spin_once(timeout_sec=0.02)
         dropped = mapper_node.scans_dropped
-    except (KeyboardInterrupt, ExternalShutdownException):
-        interrupted = True
+    except (_Stopped, ExternalShutdownException):
+        pass
     finally:
-        if recorder is not None:
-            recorder.close()
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return interrupted, dict(recorder.counts) if recorder else {}, dropped
+        bag_problem = _close_bag(recorder)
+        _teardown_ros(executor, nodes, context)
+        _after_teardown(bag_problem)
+    return _Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)
 
 
 def _spin_realtime(
     executor: SingleThreadedExecutor,
     plan: _Plan,
-    alive: AliveCheck,
+    watch: _Watch,
     *,
     published: Callable[[], int],
     answered: Callable[[], int],
@@ -247,16 +512,15 @@ def _spin_realtime(
     deadline = time.monotonic() + timeout_s
     settle_until = None
     while True:
+        watch.check()
         executor.spin_once(timeout_sec=0.02)
         if progress is not None:
             progress(min(published(), scans), scans)
         if published() >= scans and settle_until is None:
             settle_until = time.monotonic() + settle_s
         if settle_until is not None and (time.monotonic() > settle_until or answered() >= scans):
+            watch.check_clash()
             return
-        problem = alive()
-        if problem:
-            raise GraphError(problem)
         if time.monotonic() > deadline:
             raise GraphError(f"the realtime run did not finish within {timeout_s:.0f} s")
 
@@ -312,45 +576,68 @@ _MODULES = {
 }
 
 
-def _stop(children: dict[str, subprocess.Popen], grace_s: float = 5.0) -> None:
+def _stop(children: dict[str, subprocess.Popen], stop: StopSignals, grace_s: float = 5.0) -> None:
+    """SIGTERM every node process, wait up to ``grace_s`` (cut short by a second stop signal), then kill."""
     for proc in children.values():
         if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
+            with suppress(ProcessLookupError):
+                proc.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + grace_s
     for proc in children.values():
-        try:
-            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        while proc.poll() is None and time.monotonic() < deadline and len(stop.received) < 2:
+            with suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=0.05)
+        if proc.poll() is None:
+            with suppress(ProcessLookupError):
+                proc.kill()
             proc.wait()
 
 
-def _run_processes(plan: _Plan) -> tuple[bool, dict[str, int], int]:
+def _start_children(plan: _Plan, files: dict[str, Path], *, logs_dir: Path, logs: dict[str, Any],
+                    children: dict[str, subprocess.Popen]) -> None:
+    """Start one process per node (into ``children`` as they start, so a failure stops those started)."""
+    env = dict(os.environ)
+    # The node process asks Linux to kill it when this process dies (ros/node_main.die_with_supervisor).
+    env[SUPERVISOR_PID_ENV] = str(os.getpid())
+    if plan.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(plan.domain_id)
+    for name, module in _MODULES.items():
+        if plan.stop.requested:
+            return
+        logs[name] = open(logs_dir / f"{name}.log", "w")  # closed by the caller's finally block
+        children[name] = subprocess.Popen(
+            [sys.executable, "-m", module, "--ros-args", "--params-file", str(files[name])],
+            stdout=logs[name],
+            stderr=subprocess.STDOUT,
+            env=env,
+            # Own session: a terminal's Ctrl-C or hang-up reaches the supervisor only, which stops the
+            # nodes after closing the bag, in that order.
+            start_new_session=True,
+        )
+
+
+def _run_processes(plan: _Plan) -> _Outcome:
     scenario, out_dir = plan.scenario, plan.out_dir
-    files = _params_files(scenario, out_dir, plan.scans)
     logs_dir = out_dir / "logs"
-    logs_dir.mkdir(exist_ok=True)
-    context = Context()
-    rclpy.init(context=context, args=[])
+    try:
+        files = _params_files(scenario, out_dir, plan.scans)
+        logs_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise GraphError(f"cannot write the node parameter files in {out_dir}: {exc.strerror}") from exc
+    context = _init_context(plan)
+    domain = context.get_domain_id()
     executor = SingleThreadedExecutor(context=context)
-    rec_node = Node("bag_recorder", context=context)
-    executor.add_node(rec_node)
-    recorder = BagRecorder(rec_node, plan.bag_dir, custom_data=plan.custom)
+    nodes: list[Node] = []
+    recorder = None
     children: dict[str, subprocess.Popen] = {}
-    logs = {}
-    interrupted = False
+    logs: dict[str, Any] = {}
     dropped = 0
     try:
-        env = dict(os.environ)
-        for name, module in _MODULES.items():
-            logs[name] = open(logs_dir / f"{name}.log", "w")  # closed in the finally block
-            children[name] = subprocess.Popen(
-                [sys.executable, "-m", module, "--ros-args", "--params-file", str(files[name])],
-                stdout=logs[name],
-                stderr=subprocess.STDOUT,
-                env=env,
-                start_new_session=True,
-            )
+        rec_node = Node(RECORDER_NODE, context=context)
+        nodes.append(rec_node)
+        executor.add_node(rec_node)
+        recorder = BagRecorder(rec_node, plan.bag_dir, custom_data=plan.custom)
+        _start_children(plan, files, logs_dir=logs_dir, logs=logs, children=children)
 
         def alive() -> str | None:
             for name, proc in children.items():
@@ -362,28 +649,30 @@ def _run_processes(plan: _Plan) -> tuple[bool, dict[str, int], int]:
                     )
             return None
 
+        watch = _Watch(plan, recorder, node=rec_node, alive=alive)
+        rec = recorder
         if scenario.mode == "realtime":
             # The mapper runs in another process: the scans it never answered are counted from the
             # recording (a scan the radar published with no stats for it was dropped).
             _spin_realtime(
                 executor,
                 plan,
-                alive,
-                published=lambda: recorder.counts[topics.RADAR_SCAN],
-                answered=lambda: recorder.counts[topics.MAPPER_STATS],
+                watch,
+                published=lambda: rec.counts[topics.RADAR_SCAN],
+                answered=lambda: rec.counts[topics.MAPPER_STATS],
                 settle_s=2.0,
             )
             dropped = max(0, recorder.counts[topics.RADAR_SCAN] - recorder.counts[topics.MAPPER_STATS])
         else:
-            _spin_until_done(executor, recorder, plan, alive=alive)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        interrupted = True
+            _spin_until_done(executor, plan, watch)
+    except (_Stopped, ExternalShutdownException):
+        pass
     finally:
-        _stop(children)
+        # The bag first (a slow node must not keep it open), then the node processes, then ROS.
+        bag_problem = _close_bag(recorder)
+        _stop(children, plan.stop)
         for f in logs.values():
             f.close()
-        recorder.close()
-        executor.shutdown()
-        rec_node.destroy_node()
-        rclpy.try_shutdown(context=context)
-    return interrupted, dict(recorder.counts), dropped
+        _teardown_ros(executor, nodes, context)
+        _after_teardown(bag_problem)
+    return _Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)

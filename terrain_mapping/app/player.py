@@ -2,12 +2,16 @@
 
 Messages are read with rosbags (MCAP or SQLite rosbag2 directories, or a bare ``.mcap`` file) and
 published as the CDR bytes stored in the bag, on publishers of the recorded types, so no decoding happens
-on the way. Pace: the recorded pace scaled by ``rate`` (1.0 = as recorded), or ``rate=None`` — as fast as
+on the way. The bag is checked as it is opened (:func:`~terrain_mapping.ros.bag_types.open_bag`): a bag
+whose checksums show damage is refused before anything is published, unless ``skip_damaged``.
+
+Pace: the recorded pace scaled by ``rate`` (1.0 = as recorded), or ``rate=None`` — as fast as
 the consumer keeps up, with every publisher waiting for its subscribers first (reliable, deep queue).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable, Iterable
@@ -18,6 +22,7 @@ from rclpy.publisher import Publisher
 
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.ros.bag_types import iter_raw_messages, open_bag
+from terrain_mapping.ros.node_main import quietly
 from terrain_mapping.ros.topics import import_message_class, qos_for_topic
 
 __all__ = ["BagPlayer"]
@@ -38,15 +43,23 @@ class BagPlayer:
         Only these topics (default: all in the bag).
     rate : float or None
         Playback speed relative to the recording; ``None`` publishes as fast as possible.
+    skip_damaged : bool
+        Play the intact messages of a damaged bag (default: refuse it, naming the damage).
     """
 
     def __init__(
-        self, node: Node, bag: str | Path, *, topics: Iterable[str] | None = None, rate: float | None = 1.0
+        self,
+        node: Node,
+        bag: str | Path,
+        *,
+        topics: Iterable[str] | None = None,
+        rate: float | None = 1.0,
+        skip_damaged: bool = False,
     ) -> None:
         if rate is not None and not rate > 0:
             raise BagError(f"playback rate must be > 0 or None (as fast as possible), got {rate}")
         self._node = node
-        self._reader = open_bag(bag)
+        self._reader = open_bag(bag, skip_damaged=skip_damaged)
         self._topics = (
             list(topics) if topics is not None else sorted({c.topic for c in self._reader.connections})
         )
@@ -86,6 +99,8 @@ class BagPlayer:
         return self.published
 
     def close(self) -> None:
+        """Close the bag and destroy the publishers (quietly if the node's context is already shut down)."""
         self._reader.close()
         for pub in self._publishers.values():
-            self._node.destroy_publisher(pub)
+            quietly("destroying a player publisher", functools.partial(self._node.destroy_publisher, pub))
+        self._publishers.clear()

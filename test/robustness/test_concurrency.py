@@ -1,0 +1,155 @@
+"""Two runs at once (issue 11): on one ROS domain they do not mix silently; left to choose, they pick
+domains of their own and do not meet.
+
+The runs start side by side: a realtime run and, once it records, a second run on its domain, which must
+stop with exit code 2 naming the clash; the first must then either stop the same way or end with a bag
+holding its own messages only. And two runs with
+``ROS_DOMAIN_ID`` unset must both finish, each on a free domain. The domain probe itself is checked
+against a participant held here.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from terrain_mapping_msgs.msg import AzimuthCommand
+
+from terrain_mapping.app.closed_loop import build_world
+from terrain_mapping.app.graph import (
+    FREE_DOMAIN_CANDIDATES,
+    RECORDER_NODE,
+    DomainWatch,
+    GraphError,
+    domain_in_use,
+    free_domain_id,
+    run_graph,
+)
+from terrain_mapping.ros import topics
+
+from ..helpers import small_scenario_fixtures
+from .cli_process import CliRun, own_domain, read_whole_bag, start_cli
+
+scenario, terrain = small_scenario_fixtures()
+
+
+@pytest.fixture(scope="module")
+def side_by_side(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("concurrency")
+    shared = own_domain()
+    runs: dict[str, CliRun] = {}
+    try:
+        runs["first"] = start_cli(tmp, "first", "--set", "mode=realtime", "--set", "realtime_duration_s=8",
+                                  domain=shared, scans=None)
+        runs["free-a"] = start_cli(tmp, "free-a", "--set", "mode=realtime", "--set", "realtime_duration_s=5",
+                                   domain=None, scans=None)
+        runs["first"].wait_for_messages(min_bytes=20_000, timeout_s=60)
+        runs["second"] = start_cli(tmp, "second", domain=shared)
+        # The second free run starts while the first holds its domain, so it must pass that one over.
+        runs["free-a"].wait_for_messages(min_bytes=20_000, timeout_s=60)
+        runs["free-b"] = start_cli(tmp, "free-b", domain=None, scans=None)
+        yield {name: (run, run.finish(timeout_s=90)) for name, run in runs.items()}
+    finally:
+        for run in runs.values():
+            if run.proc.poll() is None:
+                run.kill()
+
+
+def _names_the_clash(run: CliRun, code: int) -> bool:
+    stderr = run.stderr()
+    assert "Traceback" not in stderr
+    return code == 2 and f"ROS domain {run.domain} is shared with another graph" in stderr
+
+
+def test_a_run_joining_a_domain_in_use_stops_naming_the_clash(side_by_side):
+    run, code = side_by_side["second"]
+    assert _names_the_clash(run, code), run.stderr()
+    named = run.stderr().rpartition("shared with another graph: ")[2]
+    assert any(f"{topic} has" in named for topic in topics.TOPIC_TYPES), named
+    read_whole_bag(run.bag)  # its bag is closed and readable all the same
+
+
+def test_the_run_it_joined_stops_too_or_keeps_its_bag_to_itself(side_by_side):
+    run, code = side_by_side["first"]
+    read = read_whole_bag(run.bag)
+    if _names_the_clash(run, code):
+        return
+    assert code == 0, run.stderr()
+    scans = 32  # 8 s at 4 Hz
+    assert read[topics.RADAR_SCAN] == read[topics.CLOCK] == scans
+    assert read[topics.MAPPER_STATS] <= scans and read[topics.AZIMUTH_COMMAND] <= scans
+
+
+def test_runs_left_to_choose_pick_free_domains_and_finish(side_by_side):
+    domains = []
+    for name in ("free-a", "free-b"):
+        run, code = side_by_side[name]
+        assert code == 0, run.stderr()
+        info = json.loads((run.out / "run_info.json").read_text())
+        assert info["ros_domain_id"] in FREE_DOMAIN_CANDIDATES
+        stats = info["message_counts"][topics.MAPPER_STATS]
+        assert info["scans_completed"] == (24 if name == "free-b" else stats)
+        assert info["scans_completed"] > 0
+        domains.append(info["ros_domain_id"])
+    assert domains[0] != domains[1]
+
+
+def test_a_domain_with_a_participant_is_seen_as_in_use_and_passed_over():
+    candidates = [d for d in FREE_DOMAIN_CANDIDATES if not domain_in_use(d)][:2]
+    held, free = candidates
+    context = Context()
+    rclpy.init(context=context, domain_id=held)
+    try:
+        node = Node("holder", context=context)
+        assert domain_in_use(held)
+        assert free_domain_id([held, free]) == free
+        with pytest.raises(GraphError, match="no free ROS domain"):
+            free_domain_id([held])
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_the_watch_names_a_foreign_publisher_and_a_node_name_publishing_twice():
+    context = Context()
+    rclpy.init(context=context, domain_id=own_domain())
+    try:
+        recorder = Node(RECORDER_NODE, context=context)
+        watch = DomainWatch(recorder)
+        radar = Node("radar_sim", context=context)
+        radar.create_publisher(Clock, topics.CLOCK, 10)
+        assert watch.clash() is None
+        intruder = Node("intruder", namespace="/elsewhere", context=context)
+        intruder.create_publisher(AzimuthCommand, topics.AZIMUTH_COMMAND, 10)
+        clash = watch.clash()
+        assert clash is not None and topics.AZIMUTH_COMMAND in clash and "/elsewhere/intruder" in clash
+        intruder.destroy_node()
+        twin = Node("radar_sim", context=context)
+        twin.create_publisher(Clock, topics.CLOCK, 10)
+        clash = watch.clash()
+        assert clash is not None and f"{topics.CLOCK} has 2 publisher(s)" in clash and "twice" in clash
+        for node in (twin, radar, recorder):
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_run_with_a_foreign_publisher_on_its_topics_stops_naming_it(scenario, terrain, tmp_path):
+    """A node of another process's graph (here: another Context) commanding the radar of this run."""
+    context = Context()
+    rclpy.init(context=context)  # the test run's domain, which run_graph uses too
+    try:
+        intruder = Node("joystick", context=context)
+        qos = topics.qos_for_topic(topics.AZIMUTH_COMMAND)
+        intruder.create_publisher(AzimuthCommand, topics.AZIMUTH_COMMAND, qos)
+        world = build_world(scenario, terrain=terrain)
+        with pytest.raises(GraphError, match=r"shared with another graph.*outside this graph: /joystick"):
+            run_graph(scenario.with_overrides(scans=400), tmp_path, world=world, timeout_s=60)
+        assert read_whole_bag(tmp_path / "bag")[topics.MAPPER_STATS] < 400
+        intruder.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
