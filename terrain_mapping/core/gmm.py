@@ -30,6 +30,7 @@ factorisation is skipped with a log message.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Mapping
@@ -115,24 +116,38 @@ class GaussianMixtureModel:
     n_points: int = 0
 
     def __post_init__(self) -> None:
-        w = np.ascontiguousarray(self.weights, dtype=np.float64)
-        mu = np.ascontiguousarray(self.means, dtype=np.float64)
-        cov = np.ascontiguousarray(self.covariances, dtype=np.float64)
-        k = w.shape[0]
-        if w.ndim != 1 or mu.shape != (k, 3) or cov.shape != (k, 3, 3) or k < 1:
+        arrays = {"weights": self.weights, "means": self.means, "covariances": self.covariances}
+        for name, arr in arrays.items():
+            if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.flags.c_contiguous):
+                raise GmmError(f"GaussianMixtureModel.{name} must be a C-contiguous float64 array; build the "
+                               "model with GaussianMixtureModel.of(weights, means, covariances, ...)")
+        k = self.weights.shape[0] if self.weights.ndim == 1 else 0
+        if (self.weights.ndim != 1 or self.means.shape != (k, 3) or self.covariances.shape != (k, 3, 3)
+                or k < 1):
             raise GmmError(
-                f"a mixture needs weights (K,), means (K, 3), covariances (K, 3, 3); got {w.shape}, "
-                f"{mu.shape}, {cov.shape}"
+                f"a mixture needs weights (K,), means (K, 3), covariances (K, 3, 3); got "
+                f"{self.weights.shape}, {self.means.shape}, {self.covariances.shape}"
             )
-        # The inverse Cholesky factors every scoring kernel needs, computed once per model (layout in
-        # gmm_kernels' docstring).
-        pc = np.empty((k, 6))
-        logdet = np.empty(k)
-        if not gmm_kernels.chol_factors(cov, pc, logdet):
+        self._factors  # noqa: B018 - computed now: a covariance that is not positive definite fails here
+
+    @classmethod
+    def of(cls, weights: object, means: object, covariances: object,
+           **fields: object) -> GaussianMixtureModel:
+        """A model from any array-likes (converted to C-contiguous float64); ``fields`` as the dataclass's."""
+        def f64(a: object) -> FloatArray:
+            return np.ascontiguousarray(a, dtype=np.float64)
+
+        return cls(f64(weights), f64(means), f64(covariances), **fields)  # type: ignore[arg-type]
+
+    @functools.cached_property
+    def _factors(self) -> tuple[FloatArray, FloatArray]:
+        """The inverse Cholesky factors and log-determinants every scoring kernel needs (layout in
+        gmm_kernels' docstring), computed once per model."""
+        k = self.weights.shape[0]
+        pc, logdet = np.empty((k, 6)), np.empty(k)
+        if not gmm_kernels.chol_factors(self.covariances, pc, logdet):
             raise GmmError("a component covariance is not positive definite; increase reg_covar")
-        for name, value in (("weights", w), ("means", mu), ("covariances", cov), ("_pc", pc),
-                            ("_logdet", logdet)):
-            object.__setattr__(self, name, value)
+        return pc, logdet
 
     @property
     def n_components(self) -> int:
@@ -142,7 +157,7 @@ class GaussianMixtureModel:
     @property
     def precisions_cholesky(self) -> FloatArray:
         """Upper-triangular ``U`` with ``precision = U @ U.T``, shape (K, 3, 3) (scikit-learn's layout)."""
-        pc = self._pc  # type: ignore[attr-defined]
+        pc = self._factors[0]
         u = np.zeros((self.n_components, 3, 3))
         # pc holds the inverse Cholesky factor M = L^-1 (lower, row-major); U = M^T.
         u[:, 0, 0], u[:, 0, 1], u[:, 1, 1] = pc[:, 0], pc[:, 1], pc[:, 2]
@@ -154,7 +169,7 @@ class GaussianMixtureModel:
         n = x.shape[0]
         mx, ssum, labels = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
         gmm_kernels.score(np.ascontiguousarray(x.T), self.weights, self.means,
-                          self._pc, self._logdet, mx, ssum, labels)  # type: ignore[attr-defined]
+                          *self._factors, mx, ssum, labels)
         return mx + np.log(ssum), 1.0 / ssum, labels
 
     def score_samples(self, points: object) -> FloatArray:
@@ -182,7 +197,7 @@ class GaussianMixtureModel:
         x = _as_points(points)
         logp = np.empty((x.shape[0], self.n_components))
         gmm_kernels.log_prob(np.ascontiguousarray(x.T), self.weights, self.means,
-                             self._pc, self._logdet, logp)  # type: ignore[attr-defined]
+                             *self._factors, logp)
         logp -= logp.max(axis=1, keepdims=True)
         np.exp(logp, out=logp)
         logp /= logp.sum(axis=1, keepdims=True)
@@ -323,7 +338,7 @@ def fit_gmm(
                        "increase reg_covar")
     gmm_kernels.score(xs, weights, means, pc, logdet, mx, ssum, labels_out)
     bic = -2.0 * float(mx.sum() + np.log(ssum).sum()) + n_parameters(k) * math.log(n)
-    return GaussianMixtureModel(weights, means + origin, covs, bic=bic, converged=bool(converged),
+    return GaussianMixtureModel.of(weights, means + origin, covs, bic=bic, converged=bool(converged),
                                 n_iter=int(n_iter), loglik_trace=trace[:n_iter].copy(), n_points=n)
 
 
@@ -396,7 +411,7 @@ def _split_component(model: GaussianMixtureModel, j: int | None = None) -> Gauss
     offset = 0.6 * math.sqrt(big) * v
     cov = model.covariances[j] - 0.6 * big * np.outer(v, v)
     keep = np.arange(model.n_components) != j
-    return GaussianMixtureModel(
+    return GaussianMixtureModel.of(
         np.r_[model.weights[keep], [model.weights[j] / 2.0] * 2],
         np.r_[model.means[keep], [model.means[j] + offset, model.means[j] - offset]],
         np.r_[model.covariances[keep], [cov, cov]],

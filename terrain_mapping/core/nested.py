@@ -155,7 +155,7 @@ def _splice(model: GaussianMixtureModel, subs: Mapping[int, GaussianMixtureModel
             mu.append(model.means[k:k + 1])
             cov.append(model.covariances[k:k + 1])
     weights = np.concatenate(w)
-    return GaussianMixtureModel(weights / weights.sum(), np.concatenate(mu), np.concatenate(cov),
+    return GaussianMixtureModel.of(weights / weights.sum(), np.concatenate(mu), np.concatenate(cov),
                                 n_points=model.n_points)
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from affine import Affine
@@ -67,7 +67,6 @@ class PostGrid:
     dlon_deg: float
     rows: int
     cols: int
-    frame: MapFrame = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rows, (int, np.integer)) and isinstance(self.cols, (int, np.integer))) or (
@@ -79,9 +78,13 @@ class PostGrid:
         south = self.north_deg - (self.rows - 1) * self.dlat_deg
         if not (-89.0 <= south and self.north_deg <= 89.0):
             raise DemError(f"the grid's latitudes {south:.6f}..{self.north_deg:.6f} must lie within ±89°")
+
+    @property
+    def frame(self) -> MapFrame:
+        """The ``map`` frame, centred on the grid's middle post."""
         lat0 = self.north_deg - 0.5 * (self.rows - 1) * self.dlat_deg
         lon0 = self.west_deg + 0.5 * (self.cols - 1) * self.dlon_deg
-        object.__setattr__(self, "frame", MapFrame(float(lat0), float(((lon0 + 180.0) % 360.0) - 180.0)))
+        return MapFrame(float(lat0), float(((lon0 + 180.0) % 360.0) - 180.0))
 
     @property
     def shape(self) -> tuple[int, int]:

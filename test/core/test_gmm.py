@@ -73,7 +73,7 @@ def test_best_bic_is_within_half_a_percent_of_sklearns_best(points: np.ndarray) 
 def test_bic_matches_sklearns_formula_for_the_same_parameters() -> None:
     pts = terrain(1)
     gm = GaussianMixture(3, covariance_type="full", tol=1e-4, reg_covar=1e-6, random_state=0).fit(pts)
-    model = GaussianMixtureModel(gm.weights_, gm.means_, gm.covariances_)
+    model = GaussianMixtureModel.of(gm.weights_, gm.means_, gm.covariances_)
     assert model.bic_on(pts) == pytest.approx(gm.bic(pts), rel=1e-10)
     assert n_parameters(3) == gm._n_parameters()
     np.testing.assert_allclose(model.score_samples(pts), gm.score_samples(pts), rtol=1e-10)

@@ -56,7 +56,7 @@ def test_a_zero_z_range_never_qualifies() -> None:
 
 
 def test_component_statistics_use_the_hard_assignment_and_the_model_sigma() -> None:
-    model = GaussianMixtureModel(np.array([0.5, 0.5]), np.array([[0.0, 0, 0], [1000.0, 0, 0]]),
+    model = GaussianMixtureModel.of(np.array([0.5, 0.5]), np.array([[0.0, 0, 0], [1000.0, 0, 0]]),
                                  np.array([np.diag([100.0, 100.0, 144.0]), np.diag([100.0, 100.0, 4.0])]))
     pts = np.array([[10.0, 0, -5], [-10.0, 0, 20], [990.0, 0, 1], [1010.0, 0, 2], [1005.0, 0, 7]])
     sigma_z, z_range, counts, labels = component_statistics(model, pts)
