@@ -54,7 +54,6 @@ from terrain_mapping.ros.diagnostics import (
     REASON_INTERNAL,
     DiagnosticsReporter,
     InputHealth,
-    LogLimiter,
     NodeStatus,
     reason_of,
 )
@@ -130,7 +129,6 @@ class RadarSimNode(Node):
         self.started = False
         self.commands_ignored = 0
         self.health = InputHealth("radar_sim")
-        self._log_limit = LogLimiter()
         frame = self.model.flight.frame
         self.map_origin_deg = (float(frame.lat0_deg), float(frame.lon0_deg))
         self._last_published_wall = 0.0
@@ -253,9 +251,7 @@ class RadarSimNode(Node):
         self._publish_next()
 
     def _refuse(self, reason: str, why: str) -> None:
-        n = self.health.reject(reason)
-        if self._log_limit.allow(n):
-            self.get_logger().warning(f"ignoring a command ({reason}, {n} so far): {why}")
+        self.health.refuse(reason, "ignoring a command", why, logger=self.get_logger())
 
     # -- diagnostics ------------------------------------------------------------------------------
     def status(self) -> NodeStatus:

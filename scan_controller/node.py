@@ -36,7 +36,6 @@ from terrain_mapping.ros.diagnostics import (
     REASON_INTERNAL,
     DiagnosticsReporter,
     InputHealth,
-    LogLimiter,
     NodeStatus,
     reason_of,
     safe_int,
@@ -67,7 +66,6 @@ class ScanControllerNode(Node):
         self.commands_sent = 0
         self.scans_processed = 0
         self.health = InputHealth("scan_controller")
-        self._log_limit = LogLimiter()
         self._pub = self.create_publisher(
             AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
         )
@@ -115,13 +113,7 @@ class ScanControllerNode(Node):
         self.commands_sent += 1
 
     def _refuse(self, scan_id: int, reason: str, why: str) -> None:
-        n = self.health.reject(reason)
-        if self._log_limit.allow(n):
-            text = f"stats of scan {scan_id} refused ({reason}, {n} so far): {why}"
-            if reason == REASON_INTERNAL:
-                self.get_logger().error(text)
-            else:
-                self.get_logger().warning(text)
+        self.health.refuse(reason, f"stats of scan {scan_id} refused", why, logger=self.get_logger())
 
     # -- diagnostics ------------------------------------------------------------------------------
     def status(self) -> NodeStatus:

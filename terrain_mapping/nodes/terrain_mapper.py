@@ -58,7 +58,6 @@ from terrain_mapping.ros.diagnostics import (
     REASON_MAP_ORIGIN,
     DiagnosticsReporter,
     InputHealth,
-    LogLimiter,
     NodeStatus,
     ScanSequence,
     map_origin_mismatch,
@@ -143,7 +142,6 @@ class TerrainMapperNode(Node):
         self.scans_dropped = 0
         self.health = InputHealth("terrain_mapper")
         self.sequence = ScanSequence()
-        self._log_limit = LogLimiter()
         self._dirty = False
         self._last_elevation_wall = -np.inf
         self._footprints: deque[tuple[int, int, int, int]] = deque(maxlen=config.window_scans)
@@ -247,13 +245,7 @@ class TerrainMapperNode(Node):
     def _skip(self, scan_id: int, reason: str, why: str) -> None:
         """Skip one scan: count it by reason and log it (the first ones of a reason, then now and then)."""
         self.scans_skipped += 1
-        n = self.health.reject(reason)
-        if self._log_limit.allow(n):
-            text = f"skipping scan {scan_id} ({reason}, {n} so far): {why}"
-            if reason == REASON_INTERNAL:
-                self.get_logger().error(text)
-            else:
-                self.get_logger().warning(text)
+        self.health.refuse(reason, f"skipping scan {scan_id}", why, logger=self.get_logger())
 
     # -- diagnostics ------------------------------------------------------------------------------
     def status(self) -> NodeStatus:

@@ -336,6 +336,7 @@ class InputHealth:
         self.rejected: Counter[str] = Counter()
         self.timing = ProcessingTime()
         self._reported_problems = 0
+        self._log_limit = LogLimiter()
 
     @property
     def rejected_total(self) -> int:
@@ -345,6 +346,18 @@ class InputHealth:
         """Count one rejected input; returns how many of this reason so far."""
         self.rejected[reason] += 1
         return self.rejected[reason]
+
+    def refuse(self, reason: str, what: str, why: str, *, logger: Any) -> int:
+        """Count one rejected input and log it as ``"<what> (<reason>, <n> so far): <why>"``.
+
+        The log is thinned by a :class:`LogLimiter` (the counts stay exact); an internal error is logged
+        as an error, anything the sender got wrong as a warning. Returns the count of ``reason``.
+        """
+        n = self.reject(reason)
+        if self._log_limit.allow(n):
+            text = f"{what} ({reason}, {n} so far): {why}"
+            (logger.error if reason == REASON_INTERNAL else logger.warning)(text)
+        return n
 
     def status(self, counters: Mapping[str, object], *, problems: int = 0, error: str = "") -> NodeStatus:
         """The node's status now.
