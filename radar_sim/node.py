@@ -52,11 +52,11 @@ from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import azimuth_command_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import (
     REASON_INTERNAL,
-    DiagnosticsReporter,
     InputHealth,
     NodeStatus,
     reason_of,
 )
+from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 

@@ -34,12 +34,12 @@ from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import azimuth_command_msg, scan_stats_from_msg
 from terrain_mapping.ros.diagnostics import (
     REASON_INTERNAL,
-    DiagnosticsReporter,
     InputHealth,
     NodeStatus,
     reason_of,
     safe_int,
 )
+from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 

@@ -180,9 +180,12 @@ class TerrainMapper:
             self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
             z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
         )
-        self._projection = PostProjection(elevation, fractional_lookup) if fractional_lookup else None
-        if self.config.update_rule == "fuse" and self.config.fuse_error_model == "stated" \
-                and self._projection is None:
+        # Only fuse carries points to their posts: the projection's slope and curvature layers cost a
+        # pass over the whole map, which the other rules need not pay.
+        fuse = self.config.method == "gmm" and self.config.update_rule == "fuse"
+        self._projection = (PostProjection(elevation, fractional_lookup)
+                            if fuse and fractional_lookup else None)
+        if fuse and self.config.fuse_error_model == "stated" and self._projection is None:
             raise ConfigError("update_rule fuse with fuse_error_model stated needs the map's "
                               "fractional_lookup (PostGrid.fractional_cells_of_xy) for the slope; pass it, "
                               "or set fuse_error_model: sigma_v")

@@ -56,7 +56,6 @@ from terrain_mapping.ros.diagnostics import (
     REASON_CORE,
     REASON_INTERNAL,
     REASON_MAP_ORIGIN,
-    DiagnosticsReporter,
     InputHealth,
     NodeStatus,
     ScanSequence,
@@ -64,6 +63,7 @@ from terrain_mapping.ros.diagnostics import (
     reason_of,
     safe_int,
 )
+from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 

@@ -27,9 +27,9 @@ from __future__ import annotations
 import array
 import math
 import operator
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -53,6 +53,8 @@ from terrain_mapping.ros.diagnostics import (
     Level,
     NodeStatus,
 )
+
+_T = TypeVar("_T")
 
 __all__ = [
     "MAX_AZIMUTH_LIMIT_DEG",
@@ -533,6 +535,19 @@ def radar_scan_msg(scan: RadarScanData, *, frame_id: str = "map") -> RadarScan:
     return msg
 
 
+def _decode(kind: str, decode: Callable[[], _T]) -> _T:
+    """``decode()``, with whatever a malformed message makes it raise turned into a ContractError: a
+    missing attribute is reason ``field_missing``, a value Python cannot convert reason ``value``."""
+    try:
+        return decode()
+    except ConversionError:
+        raise
+    except AttributeError as exc:
+        raise ContractError(REASON_FIELD_MISSING, f"{kind} lacks a field: {exc}") from exc
+    except (ValueError, TypeError, OverflowError) as exc:
+        raise ContractError(REASON_VALUE, f"{kind} cannot be read: {type(exc).__name__}: {exc}") from exc
+
+
 def _number(value: Any, what: str, *, low: float = -math.inf, high: float = math.inf) -> float:
     """A float message field, finite and within ``[low, high]``, else :class:`ContractError` (``value``)."""
     try:
@@ -583,14 +598,7 @@ def radar_scan_from_msg(msg: Any, *, expected_frame: str = "map") -> RadarScanDa
     ContractError
         With reason ``frame``, ``value``, ``cloud`` or ``field_missing``.
     """
-    try:
-        return _radar_scan_from_msg(msg, expected_frame)
-    except ConversionError:
-        raise
-    except AttributeError as exc:
-        raise ContractError(REASON_FIELD_MISSING, f"RadarScan lacks a field: {exc}") from exc
-    except (ValueError, TypeError, OverflowError) as exc:
-        raise ContractError(REASON_VALUE, f"RadarScan cannot be read: {type(exc).__name__}: {exc}") from exc
+    return _decode("RadarScan", lambda: _radar_scan_from_msg(msg, expected_frame))
 
 
 def _radar_scan_from_msg(msg: Any, expected_frame: str) -> RadarScanData:
@@ -713,14 +721,7 @@ def map_updates_from_msg(msg: Any, *, shape: tuple[int, int] | None = None) -> t
         The arrays differ in length, a cell lies outside ``shape``, a new elevation is not finite or a
         γ_max (NaN for the baselines) outside [0, 1] (reason ``value``); a field is missing.
     """
-    try:
-        return _map_updates_from_msg(msg, shape)
-    except ConversionError:
-        raise
-    except AttributeError as exc:
-        raise ContractError(REASON_FIELD_MISSING, f"GridUpdate lacks a field: {exc}") from exc
-    except (ValueError, TypeError, OverflowError) as exc:
-        raise ContractError(REASON_VALUE, f"GridUpdate cannot be read: {type(exc).__name__}: {exc}") from exc
+    return _decode("GridUpdate", lambda: _map_updates_from_msg(msg, shape))
 
 
 def _map_updates_from_msg(msg: Any, shape: tuple[int, int] | None) -> tuple[int, MapUpdates]:
@@ -799,16 +800,13 @@ def azimuth_command_from_msg(msg: Any) -> AzimuthCommandData:
         The limit is NaN, infinite, negative or above :data:`MAX_AZIMUTH_LIMIT_DEG` (reason ``value``),
         or a field is missing.
     """
-    try:
-        return AzimuthCommandData(
-            applies_from_scan=_integer(msg.applies_from_scan, "AzimuthCommand applies_from_scan"),
-            limit_deg=_number(
-                msg.azimuth_limit_deg, "AzimuthCommand azimuth_limit_deg", low=0.0, high=MAX_AZIMUTH_LIMIT_DEG
-            ),
-            rule=str(msg.rule),
-        )
-    except AttributeError as exc:
-        raise ContractError(REASON_FIELD_MISSING, f"AzimuthCommand lacks a field: {exc}") from exc
+    return _decode("AzimuthCommand", lambda: AzimuthCommandData(
+        applies_from_scan=_integer(msg.applies_from_scan, "AzimuthCommand applies_from_scan"),
+        limit_deg=_number(
+            msg.azimuth_limit_deg, "AzimuthCommand azimuth_limit_deg", low=0.0, high=MAX_AZIMUTH_LIMIT_DEG
+        ),
+        rule=str(msg.rule),
+    ))
 
 
 # -- DiagnosticArray ----------------------------------------------------------------------------------

@@ -11,27 +11,24 @@ module holds what the three nodes, the replay and the run record share about tha
 * :func:`map_origin_mismatch`, the world-consistency check of a scan against the receiver's map;
 * :class:`InputHealth` (counts and processing time) → :class:`NodeStatus`, which
   :func:`terrain_mapping.ros.conversions.diagnostic_array_msg` turns into a ``DiagnosticArray``;
-* :class:`DiagnosticsReporter`, which publishes a node's status on ``/diagnostics`` at most once per
-  second of steady time and once more at shutdown;
 * :class:`LogLimiter`, so that a flood of bad messages cannot flood the log (the counts stay exact).
 
-ROS-free at import (rclpy is imported inside :class:`DiagnosticsReporter` only), so the policy and the
-replay use the rules without ROS.
+ROS-free, so the policy and the replay use the rules without ROS; the node side, which publishes a
+status on ``/diagnostics``, is :mod:`terrain_mapping.ros.diagnostics_reporter`.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from terrain_mapping.domain.errors import ConversionError
 
 if TYPE_CHECKING:
-    from rclpy.node import Node
+    pass
 
 __all__ = [
     "MAP_ORIGIN_TOLERANCE_DEG",
@@ -53,7 +50,6 @@ __all__ = [
     "RESYNC_SCANS",
     "Admission",
     "ContractError",
-    "DiagnosticsReporter",
     "InputHealth",
     "Level",
     "LogLimiter",
@@ -418,71 +414,6 @@ class LogLimiter:
     def allow(self, count: int) -> bool:
         """``count`` is how many of the reason so far, including this one (1-based)."""
         return count <= self.first or count % self.every == 0
-
-
-# -- the /diagnostics publisher ----------------------------------------------------------------------
-class DiagnosticsReporter:
-    """Publish a node's :class:`NodeStatus` on ``/diagnostics``: once when created (the end of the node's
-    constructor), then once per ``period_s`` of steady time, and once more from :meth:`final` (the node's
-    ``destroy_node``).
-
-    Parameters
-    ----------
-    node : rclpy.node.Node
-        The node that publishes (its publisher and a steady-clock timer are created on it).
-    status : callable () -> NodeStatus
-        The node's status now.
-    period_s : float
-        Reporting period, seconds of steady time.
-    """
-
-    def __init__(self, node: Node, status: Callable[[], NodeStatus], *, period_s: float = 1.0) -> None:
-        # Imported here so that this module stays importable without ROS (the policy uses it).
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.clock import Clock, ClockType
-
-        from terrain_mapping.ros import topics
-
-        self._node = node
-        self._status = status
-        self._period_s = float(period_s)
-        self._last_wall = -math.inf
-        self.published = 0
-        self._pub = node.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS, topics.qos_for_topic(topics.DIAGNOSTICS)
-        )
-        self._timer = node.create_timer(
-            self._period_s, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        # One report as the node starts: a reader (the recorder) learns the node is there even when the
-        # run is over before the first period, and the publisher's history hands it to late joiners.
-        self.publish()
-
-    def _tick(self) -> None:
-        # The timer fires once per period; the check keeps an early or repeated call within the rule.
-        if time.monotonic() - self._last_wall >= self._period_s * 0.999:
-            self.publish()
-
-    def publish(self) -> None:
-        """Publish the status now (never raises: a report must not take the node down)."""
-        from terrain_mapping.ros.conversions import diagnostic_array_msg
-
-        try:
-            msg = diagnostic_array_msg([self._status()], stamp=self._node.get_clock().now().to_msg())
-            self._pub.publish(msg)
-        except Exception as exc:  # whatever it is (e.g. the context already shut down at Ctrl-C)
-            self._node.get_logger().debug(f"could not publish diagnostics: {exc}")
-            return
-        self._last_wall = time.monotonic()
-        self.published += 1
-
-    def final(self) -> None:
-        """The report at shutdown (whatever the period), then no more."""
-        self.publish()
-        try:
-            self._node.destroy_timer(self._timer)
-        except Exception as exc:  # the node may be half torn down already
-            self._node.get_logger().debug(f"could not stop the diagnostics timer: {exc}")
 
 
 def safe_int(value: Any, default: int = -1) -> int:

@@ -174,12 +174,13 @@ def start_cli(
     return CliRun(proc=proc, out=out, err_path=err_path, domain=domain)
 
 
-def read_whole_bag(bag: Path) -> dict[str, int]:
+def read_whole_bag(bag: Path, *, skip_damaged: bool = False) -> dict[str, int]:
     """Open ``bag`` with the project's reader, decode every message; returns messages read per topic.
 
-    Also checks that the counts in ``metadata.yaml`` are the messages that are there.
+    Also checks that the counts in ``metadata.yaml`` (corrected for skipped damage) are the messages
+    that are there.
     """
-    reader = open_bag(bag)
+    reader = open_bag(bag, skip_damaged=skip_damaged)
     try:
         counts = {c.topic: c.msgcount for c in reader.connections}
         read = dict.fromkeys(counts, 0)

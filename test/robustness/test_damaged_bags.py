@@ -30,6 +30,7 @@ from terrain_mapping.ros.bag_types import (
 )
 
 from ..helpers import run_lockstep_graph, small_scenario_fixtures
+from .cli_process import read_whole_bag
 
 scenario, terrain = small_scenario_fixtures()
 
@@ -95,16 +96,7 @@ def test_flipped_bytes_in_a_scan_are_named_and_refused_or_skipped(bag_copy, reco
     finally:
         reader.close()
     # ... or it reads around the damage: every other message, the counts saying so.
-    reader = open_bag(bag_copy, skip_damaged=True)
-    try:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-        read = dict.fromkeys(counts, 0)
-        for conn, _t, raw in reader.messages():
-            reader.deserialize(raw, conn.msgtype)
-            read[conn.topic] += 1
-    finally:
-        reader.close()
-    assert read == counts
+    read = read_whole_bag(bag_copy, skip_damaged=True)
     assert read == recorded.message_counts | {topics.RADAR_SCAN: scenario.scans - 1}
 
     # The replay (as `terrain-mapping replay --skip-damaged` runs it) leaves out just that scan.

@@ -123,10 +123,19 @@ def test_no_malformed_scan_makes_the_mapper_callback_raise(bare_mapper, seed):
     assert node.health.rejected.get(REASON_INTERNAL, 0) == before
 
 
-def test_a_scan_whose_x_field_has_count_2_is_skipped_and_the_mapper_lives_on(world):
-    """Regression: the numpy ValueError of a count-2 field escaped the conversion and killed the node."""
+def _count_2_x(msg):
+    # Regression: the numpy ValueError of a count-2 field escaped the conversion and killed the node.
+    msg.points.fields[0].count = 2
+
+
+def _empty_frame(msg):
+    msg.header = Header(stamp=msg.header.stamp, frame_id="")
+
+
+@pytest.mark.parametrize(("spoil", "reason"), [(_count_2_x, REASON_CLOUD), (_empty_frame, REASON_FRAME)])
+def test_a_spoiled_scan_is_skipped_and_counted_and_the_mapper_answers_the_next(world, spoil, reason):
     bad = scan_msg(world, 0)
-    bad.points.fields[0].count = 2
+    spoil(bad)
     with ros_session() as (context, executor):
         mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
         executor.add_node(mapper)
@@ -136,21 +145,7 @@ def test_a_scan_whose_x_field_has_count_2_is_skipped_and_the_mapper_lives_on(wor
         probe.scan_pub.publish(scan_msg(world, 1))
         assert spin_until(executor, lambda: probe.stats, timeout_s=20)
     assert [s.scan_id for s in probe.stats] == [1]
-    assert mapper.health.rejected == {REASON_CLOUD: 1} and mapper.scans_dropped == 0
-
-
-def test_a_scan_with_an_empty_frame_id_is_skipped_and_counted(world):
-    bad = scan_msg(world, 0)
-    bad.header = Header(stamp=bad.header.stamp, frame_id="")
-    with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
-        executor.add_node(mapper)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "scan_pub")
-        probe.scan_pub.publish(bad)
-        probe.scan_pub.publish(scan_msg(world, 1))
-        assert spin_until(executor, lambda: probe.stats, timeout_s=20)
-    assert [s.scan_id for s in probe.stats] == [1] and mapper.health.rejected == {REASON_FRAME: 1}
+    assert mapper.health.rejected == {reason: 1} and mapper.scans_dropped == 0
 
 
 @pytest.mark.parametrize("limit", [math.inf, math.nan, -1.0, 1e300])
