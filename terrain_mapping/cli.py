@@ -93,10 +93,11 @@ def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
 def _print_summary(
     metrics: dict[str, Any], out: Path, *, wall_s: float, sim_s: float, extra: str = ""
 ) -> None:
-    from terrain_mapping.app.report import summary_table
+    from terrain_mapping.app.report import metrics_glossary, summary_table
 
     print()
     print(summary_table(metrics))
+    print(metrics_glossary())
     print()
     speed = sim_s / wall_s if wall_s > 0 else float("inf")
     print(f"simulated flight {sim_s:.1f} s in {wall_s:.1f} s wall time ({speed:.1f}x real time){extra}")
@@ -104,6 +105,20 @@ def _print_summary(
     for name in ("metrics.json", "bag", "figures", "map_before.tif", "map_after.tif", "scenario.yaml"):
         if (out / name).exists():
             print(f"  {out / name}")
+
+
+def _write_outputs_with_progress(
+    out: Path, scenario: Scenario, *, world: World, record: RunRecord, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """``write_run_outputs`` (app.run_report) with a progress bar through the scoring, maps and figures."""
+    from terrain_mapping.app.run_report import REPORT_STEPS, write_run_outputs
+
+    bar = ProgressBar(f"report in {out}", REPORT_STEPS)
+    try:
+        return write_run_outputs(out, scenario, terrain=world.terrain, record=record, extra=extra,
+                                 progress=bar)
+    finally:
+        bar.close()
 
 
 #: Exit code of a run stopped by Ctrl-C (128 + SIGINT), as for any interrupted command.
@@ -161,7 +176,7 @@ def _run(
 ) -> RunResult:
     """Run ``scenario`` and write its outputs; returns (metrics, the stopping signal, (record, world))."""
     from terrain_mapping.app.closed_loop import build_world, run_closed_loop
-    from terrain_mapping.app.run_report import check_output_dir, write_run_outputs
+    from terrain_mapping.app.run_report import check_output_dir
 
     check_output_dir(out)
     domain = None if no_ros else _ros_domain_id()
@@ -213,7 +228,7 @@ def _run(
     # What the run skipped (bad messages, by topic and reason) and where the flight left the map.
     info["messages_skipped"] = dict(record.skipped)
     info["flight_leaves_map_at_scan"] = world.off_map_scan
-    metrics = write_run_outputs(out, scenario, terrain=world.terrain, record=record, extra=info)
+    metrics = _write_outputs_with_progress(out, scenario, world=world, record=record, extra=info)
     sim_s = len(record.scans) * scenario.radar.scan_period_s
     _print_summary(metrics, out, wall_s=wall, sim_s=sim_s)
     return metrics, stopped_by, (record, world)
@@ -223,7 +238,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from terrain_mapping.app.closed_loop import build_world
     from terrain_mapping.app.replay import replay_bag
     from terrain_mapping.app.report import summary_table
-    from terrain_mapping.app.run_report import write_rule_comparison, write_run_outputs
+    from terrain_mapping.app.run_report import write_rule_comparison
     from terrain_mapping.app.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
@@ -238,14 +253,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     other = "fuse" if scenario.mapper.update_rule == "replace" else "replace"
     alt = scenario.with_overrides(mapper={"update_rule": other})
     world = build_world(alt)
-    record = replay_bag(out / "bag", alt, world=world)
+    bar = ProgressBar(f"replayed scans ({other})", 1)
+    try:
+        record = replay_bag(out / "bag", alt, world=world, progress=bar)
+    finally:
+        bar.close()
     alt_out = out / f"replay_{other}"
-    metrics = write_run_outputs(
-        alt_out,
-        alt,
-        terrain=world.terrain,
-        record=record,
-        extra={"layout": "replay", "bag": str(out / "bag")},
+    metrics = _write_outputs_with_progress(
+        alt_out, alt, world=world, record=record, extra={"layout": "replay", "bag": str(out / "bag")}
     )
     first_record, first_world = ran
     records = {scenario.mapper.update_rule: first_record, other: record}
@@ -275,7 +290,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from terrain_mapping.app.closed_loop import build_world
     from terrain_mapping.app.replay import replay_bag, scenario_from_bag
-    from terrain_mapping.app.run_report import check_output_dir, write_run_outputs
+    from terrain_mapping.app.run_report import check_output_dir
     from terrain_mapping.app.scenario import load_scenario
     from terrain_mapping.ros.bag_types import reading_around_damage
 
@@ -296,12 +311,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         finally:
             bar.close()
     wall = time.monotonic() - t0
-    metrics = write_run_outputs(
-        out,
-        scenario,
-        terrain=world.terrain,
-        record=record,
-        extra={"layout": "replay", "bag": str(bag), "wall_s": wall},
+    metrics = _write_outputs_with_progress(
+        out, scenario, world=world, record=record, extra={"layout": "replay", "bag": str(bag), "wall_s": wall}
     )
     _print_summary(
         metrics,

@@ -54,6 +54,7 @@ from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
     "METRICS_KEYS",
+    "METRIC_GLOSSARY",
     "RUNTIME_KEYS",
     "MetricsConfig",
     "MetricsInputError",
@@ -70,6 +71,29 @@ METRICS_KEYS: tuple[str, ...] = (
     "scans_resp_ge_085_pct", "nested_adopted_scans", "azimuth_deg",
 )
 RUNTIME_KEYS: tuple[str, ...] = ("mean", "p50", "p95", "p99", "max")
+
+#: One line per metric for the printed summary (the full definitions are in this module's docstring).
+METRIC_GLOSSARY: dict[str, str] = {
+    "scans": "scans mapped",
+    "method": "gmm (the paper's), averaging or kmeans (the paper's Table 9 baselines)",
+    "update_rule": "replace (the paper's rule) or fuse (variance-weighted fusion with a change test)",
+    "radar_preset": "the radar's beam pattern (paper: calibrated to the paper's outputs; dense)",
+    "total_updates": "cell update events; a cell updated by three scans counts three times",
+    "mean_change_m": "mean |new - old| over the update events, metres",
+    "max_change_m": "largest |new - old| of an update, metres",
+    "runtime_ms": "mapper compute per scan, milliseconds (mean and percentiles)",
+    "rmse_before_m": "RMSE of the preloaded map against the truth over the observed cells, metres",
+    "rmse_after_m": "the same for the refined map, metres",
+    "changed_rmse_before_m": "RMSE of the preload over observed cells the truth changed by > 1 m, metres",
+    "changed_rmse_after_m": "the same for the refined map: how much of the change was mapped, metres",
+    "false_update_rate": "share of updates on unchanged cells that moved the cell > 1 m away from the truth",
+    "max_abs_error_after_m": "largest |map - truth| over the cells updated at least once, metres",
+    "k_histogram": "scans per K of the final model (K chosen by BIC, nested refinement included)",
+    "mean_responsibility": "mean over scans of the mean gamma_max (the points' confidence), [0, 1]",
+    "scans_resp_ge_085_pct": "percentage of scans whose mean gamma_max is >= 0.85 (the paper's Table 7)",
+    "nested_adopted_scans": "scans whose nested GMM refinement was adopted",
+    "azimuth_deg": "the azimuth scan limit theta over the run, degrees: range (mean)",
+}
 
 
 class MetricsInputError(TerrainMappingError, ValueError):

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 from terrain_mapping.app.figures import new_figure, save_figure
 from terrain_mapping.app.map_figures import plot_error_maps, plot_terrain_updates
-from terrain_mapping.app.metrics import METRICS_KEYS, RUNTIME_KEYS
+from terrain_mapping.app.metrics import METRIC_GLOSSARY, METRICS_KEYS, RUNTIME_KEYS
 from terrain_mapping.app.scan_log import ScanLog
 
-__all__ = ["plot_terrain_updates", "plot_scan_panel", "plot_error_maps", "summary_table"]
+__all__ = ["metrics_glossary", "plot_terrain_updates", "plot_scan_panel", "plot_error_maps", "summary_table"]
 
 
 def plot_scan_panel(
@@ -169,3 +169,10 @@ def summary_table(metrics: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -> s
 
     sep = "|" + "|".join("-" * (w + 1) + (":" if j else "-") for j, w in enumerate(widths)) + "|"
     return "\n".join([line(header), sep, *(line(r) for r in body)])
+
+
+def metrics_glossary() -> str:
+    """What each row of :func:`summary_table` means, one line per metric, to print under the table."""
+    width = max(len(k) for k in METRICS_KEYS)
+    lines = [f"  {key.ljust(width)}  {METRIC_GLOSSARY[key]}" for key in METRICS_KEYS]
+    return "\n".join(["what the rows mean (observed cells: cells holding at least one radar point):", *lines])

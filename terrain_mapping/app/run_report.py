@@ -13,7 +13,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -139,8 +139,12 @@ def write_run_outputs(
     record: RunRecord,
     truth_posts: NDArray[np.float32] | None = None,
     extra: dict[str, Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Score ``record`` and write the run's outputs into ``out_dir``; returns the metrics.
+
+    ``progress(done, total)`` is called after each of the :data:`REPORT_STEPS` steps (scoring, the two
+    GeoTIFFs, each figure), e.g. with a :class:`~terrain_mapping.app.progress.ProgressBar`.
 
     Files: ``metrics.json`` (the keys of DESIGN §9, and ``update_rule``, ``radar_preset``),
     ``run_info.json`` (``extra``: wall time, layout, message counts; and ``figure_scales``),
@@ -158,7 +162,8 @@ def write_run_outputs(
     """
     try:
         return _write_run_outputs(Path(out_dir), scenario, terrain=terrain, record=record,
-                                  truth_posts=truth_posts, extra=extra)
+                                  truth_posts=truth_posts, extra=extra,
+                                  step=_Steps(progress, REPORT_STEPS))
     except OSError as exc:
         where = f" {exc.filename}" if exc.filename else ""
         raise OutputError(f"cannot write the outputs in {out_dir}:{where} {exc.strerror or exc}") from exc
@@ -172,6 +177,7 @@ def _write_run_outputs(
     record: RunRecord,
     truth_posts: NDArray[np.float32] | None,
     extra: dict[str, Any] | None,
+    step: _Steps,
 ) -> dict[str, Any]:
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
@@ -180,6 +186,7 @@ def _write_run_outputs(
     preset = scenario.radar.preset
     metrics = compute_metrics(record.metrics_input(terrain.preload, truth, radar_preset=preset))
     write_metrics(out / "metrics.json", metrics)
+    step()
     maps = ReportMaps.of(terrain)
     info = {**(extra or {}), "figure_scales": maps.scales.as_dict()}
     (out / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
@@ -187,6 +194,7 @@ def _write_run_outputs(
     final = record.final_map(terrain.preload)
     write_geotiff(out / "map_before.tif", terrain.preload, transform=grid.transform, crs=grid.crs)
     write_geotiff(out / "map_after.tif", final, transform=grid.transform, crs=grid.crs)
+    step()
 
     track = track_latlon(grid, record)
     label = f"{scenario.name}, update_rule={scenario.mapper.update_rule}"
@@ -200,12 +208,14 @@ def _write_run_outputs(
         elevation_limits_m=maps.scales.elevation_m,
         title=f"{label}: updated cells along the flight track",
     )
+    step()
     plot_scan_panel(
         figs / "scan_panel.png",
         record.scans,
         tau_gamma=scenario.mapper.tau_gamma,
         title=f"{label}: mapping performance per scan",
     )
+    step()
     plot_error_maps(
         figs / "error_maps.png",
         preload=terrain.preload,
@@ -218,7 +228,24 @@ def _write_run_outputs(
         track_latlon=track,
         title=f"{label}: map − truth over the observed cells",
     )
+    step()
     return metrics
+
+
+#: Steps of :func:`write_run_outputs` reported to its ``progress``: metrics, GeoTIFFs, three figures.
+REPORT_STEPS = 5
+
+
+class _Steps:
+    """Counts the report's steps and tells ``progress(done, total)`` after each (if given)."""
+
+    def __init__(self, progress: Callable[[int, int], None] | None, total: int) -> None:
+        self.progress, self.total, self.done = progress, total, 0
+
+    def __call__(self) -> None:
+        self.done += 1
+        if self.progress is not None:
+            self.progress(self.done, self.total)
 
 
 def write_rule_comparison(

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from terrain_mapping.app.map_layers import GeoView
-from terrain_mapping.app.metrics import MetricsInput, compute_metrics
-from terrain_mapping.app.report import plot_error_maps, plot_scan_panel, plot_terrain_updates, summary_table
+from terrain_mapping.app.metrics import METRICS_KEYS, MetricsInput, compute_metrics
+from terrain_mapping.app.report import (
+    metrics_glossary,
+    plot_error_maps,
+    plot_scan_panel,
+    plot_terrain_updates,
+    summary_table,
+)
 from terrain_mapping.domain.post_grid import PostGrid
 
 from ..factories import scan_log
@@ -115,3 +121,10 @@ def test_the_summary_table_puts_runs_side_by_side():
     assert [c.strip() for c in row.strip("|").split("|")] == ["max_change_m", "29.050", "81.250"]
     row = next(line for line in lines if line.startswith("| false_update_rate"))
     assert row.count("n/a") == 2
+
+
+def test_the_glossary_explains_every_row_of_the_summary_table():
+    lines = metrics_glossary().splitlines()[1:]
+    explained = [line.split()[0] for line in lines]
+    assert explained == list(METRICS_KEYS)
+    assert all(len(line.split(maxsplit=1)[1]) > 10 for line in lines)

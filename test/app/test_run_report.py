@@ -16,6 +16,8 @@ scenario, terrain = small_scenario_fixtures()
 RULES = ("replace", "fuse")
 FIGURES = {"error_maps.png", "scan_panel.png", "terrain_updates.png"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: rule → the (done, total) the report told its progress callback, filled by the ``runs`` fixture.
+PROGRESS: dict[str, list[tuple[int, int]]] = {}
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,9 @@ def runs(scenario, terrain, tmp_path_factory):
         sc = scenario.with_overrides(mapper={"update_rule": rule})
         record = run_closed_loop(sc, build_world(sc, terrain))
         folder = tmp_path_factory.mktemp(rule)
-        metrics = write_run_outputs(folder, sc, terrain=terrain, record=record)
+        steps = PROGRESS.setdefault(rule, [])
+        metrics = write_run_outputs(folder, sc, terrain=terrain, record=record,
+                                    progress=lambda done, total, seen=steps: seen.append((done, total)))
         out[rule] = (sc, record, folder, metrics)
     return out
 
@@ -79,3 +83,11 @@ def test_the_rules_side_by_side_is_one_png(runs, scenario, terrain, tmp_path):
                                 records={r: runs[r][1] for r in RULES})
     data = out.read_bytes()
     assert out.name == "rule_comparison.png" and data[:8] == PNG_SIGNATURE and 10_000 < len(data) < 300_000
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_the_report_tells_its_progress_step_by_step_to_the_end(runs, rule):
+    steps = PROGRESS[rule]
+    total = steps[0][1]
+    assert total >= 3  # scoring, maps and at least one figure
+    assert steps == [(done, total) for done in range(1, total + 1)]
