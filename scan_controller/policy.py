@@ -108,7 +108,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
-from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.config import field_specs, param, validate
 from terrain_mapping.domain.errors import ConfigError, TerrainMappingError
 from terrain_mapping.ros.diagnostics import ScanSequence
 
@@ -140,33 +140,38 @@ class ControllerConfig:
 
     scan_period_s: float = param(0.25, "time between scans, s (4 Hz)", low=0.0, high=10.0, low_exclusive=True)
     scans_per_cycle: int = param(4, "scans per scan cycle (center, left, center, right)", low=1, high=64)
-    initial_limit_deg: float = param(1.0, "initial azimuth limit and reset value, deg", low=0.0, high=90.0)
-    min_limit_deg: float = param(1.0, "smallest azimuth limit, deg", low=0.0, high=90.0)
-    max_limit_deg: float = param(4.0, "largest azimuth limit, deg", low=0.0, high=90.0)
+    initial_limit_deg: float = param(1.0, "initial azimuth limit and reset value, deg", low=0.0, high=90.0,
+                                     live=True)
+    min_limit_deg: float = param(1.0, "smallest azimuth limit, deg", low=0.0, high=90.0, live=True)
+    max_limit_deg: float = param(4.0, "largest azimuth limit, deg", low=0.0, high=90.0, live=True)
     step_deg: float = param(1.0, "azimuth limit change per increase/decrease, deg", low=0.0, high=90.0,
-                            low_exclusive=True)
+                            low_exclusive=True, live=True)
     increase_resp: float = param(0.85, "mean gamma_max at or above which a scan counts as well explained",
-                                 low=0.0, high=1.0)
-    increase_cycles: int = param(3, "scan cycles of well-explained scans needed to increase", low=1, high=100)
+                                 low=0.0, high=1.0, live=True)
+    increase_cycles: int = param(3, "scan cycles of well-explained scans needed to increase", low=1, high=100,
+                                 live=True)
     increase_min_cells: int = param(40, "an increase needs at least this many updated cells "
-                                    "(counted as increase_cells_over says)", low=0, high=10_000_000)
+                                    "(counted as increase_cells_over says)", low=0, high=10_000_000,
+                                    live=True)
     increase_cells_over: str = param("window", "where the increase's cell count is taken: summed over the "
                                      "increase window, or on the deciding scan alone",
-                                     choices=("window", "scan"))
+                                     choices=("window", "scan"), live=True)
     decrease_resp: float = param(0.7, "mean gamma_max at or below which a scan counts as poorly explained",
-                                 low=0.0, high=1.0)
+                                 low=0.0, high=1.0, live=True)
     decrease_cycles: int = param(2, "scan cycles of poorly explained scans needed to decrease", low=1,
-                                 high=100)
+                                 high=100, live=True)
     reset_after_s: float = param(3.0, "reset to the initial limit after this long without a step change, s",
-                                 low=0.0, high=3600.0, low_exclusive=True)
+                                 low=0.0, high=3600.0, low_exclusive=True, live=True)
     policy: str = param("responsibility", "azimuth policy: paper Table 1, or the baselines' update count",
                         choices=("responsibility", "update_count"))
     count_cycles: int = param(3, "update_count policy: scan cycles in its window (fresh scans needed to "
-                              "increase)", low=1, high=100)
+                              "increase)", low=1, high=100, live=True)
     count_min_cells: int = param(40, "update_count policy: an increase needs at least this many updated "
-                                 "cells (counted as count_cells_over says)", low=0, high=10_000_000)
+                                 "cells (counted as count_cells_over says)", low=0, high=10_000_000,
+                                 live=True)
     count_cells_over: str = param("scan", "update_count policy: where its cell count is taken: summed over "
-                                  "its window, or on the deciding scan alone", choices=("window", "scan"))
+                                  "its window, or on the deciding scan alone", choices=("window", "scan"),
+                                  live=True)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -211,6 +216,11 @@ class ControllerConfig:
     def reset_scans(self) -> int:
         """Scans without a step change before a reset (``round(reset_after_s / scan_period_s)``, 12)."""
         return max(1, round(self.reset_after_s / self.scan_period_s))
+
+
+#: The fields of :class:`ControllerConfig` a running policy can take a new value of
+#: (:meth:`AzimuthPolicy.reconfigure`).
+_LIVE = {spec.name: spec.live for spec in field_specs(ControllerConfig)}
 
 
 @dataclass(frozen=True)
@@ -282,6 +292,53 @@ class AzimuthPolicy:
         self.last_refusal: str | None = None
         # (gamma_max_mean, cells_updated) of the consecutive scans since the last change or gap.
         self._recent: deque[tuple[float, int]] = deque(maxlen=self._history_len())
+
+    def check_reconfigure(self, config: ControllerConfig) -> dict[str, tuple[object, object]]:
+        """The fields ``config`` changes, ``{name: (old, new)}``, if this policy can take it while running.
+
+        Raises
+        ------
+        ConfigError
+            As :meth:`reconfigure`.
+        """
+        changes = {spec.name: (getattr(self.config, spec.name), getattr(config, spec.name))
+                   for spec in field_specs(ControllerConfig)
+                   if getattr(self.config, spec.name) != getattr(config, spec.name)}
+        fixed = sorted(name for name in changes if not _LIVE[name])
+        if fixed:
+            raise ConfigError(f"ControllerConfig.{fixed[0]} is fixed once the controller is built; only "
+                              f"{', '.join(n for n, live in _LIVE.items() if live)} can change while it runs")
+        return changes
+
+    def reconfigure(self, config: ControllerConfig) -> dict[str, tuple[object, object]]:
+        """Take ``config`` from the next stats on; returns the fields that changed, ``{name: (old, new)}``.
+
+        Only the fields declared ``live`` may differ: the thresholds, windows and cell counts, the
+        limits and step, the reset time. The scan period and the scans per cycle describe the radar's
+        pattern, and ``policy`` chose the class of this object. Nothing changes when it raises.
+
+        The scans seen since the last change keep counting towards the streaks, judged by the new
+        thresholds (a longer window keeps them and waits for more). A limit in force outside the new
+        bounds is clipped into them at once: a step change of the limit like any other, so the streaks
+        and the reset timer restart from the last scan seen, and the next command carries the new limit.
+
+        Raises
+        ------
+        ConfigError
+            ``config`` changes ``scan_period_s``, ``scans_per_cycle`` or ``policy`` (it names the field).
+        """
+        changes = self.check_reconfigure(config)
+        self.config = config
+        self._recent = deque(self._recent, maxlen=self._history_len())
+        clipped = float(min(max(self._limit, config.min_limit_deg), config.max_limit_deg))
+        if clipped != self._limit:
+            logger.info("the limit in force, %g deg, is outside the new bounds [%g, %g] deg: "
+                        "clipped to %g deg", self._limit, config.min_limit_deg, config.max_limit_deg, clipped)
+            self._limit = clipped
+            last = self.sequence.last
+            self._last_change_scan = last if last is not None else -1
+            self._recent.clear()
+        return changes
 
     def _history_len(self) -> int:
         c = self.config

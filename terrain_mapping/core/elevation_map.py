@@ -126,6 +126,14 @@ class ElevationMap:
         """The ``fuse`` rule's per-cell state and its counters (None until the rule is first applied)."""
         return self._evidence
 
+    def drop_fuse_state(self) -> None:
+        """Forget the ``fuse`` rules' per-cell base and evidence (a rule switched away from ``fuse``).
+
+        The layers stay as they are; the next ``fuse`` update starts again from them, as on a fresh map.
+        """
+        self._evidence = None
+        self._base = None
+
     @property
     def shape(self) -> tuple[int, int]:
         """(rows, cols)."""

@@ -46,7 +46,7 @@ from terrain_mapping.core.nested import NestedConfig, NestedResult, refine_neste
 from terrain_mapping.core.point_filter import CellLookup, FilteredScan, FractionalLookup, PointFilter
 from terrain_mapping.core.post_projection import PostProjection
 from terrain_mapping.core.scan_stats import ScanStats
-from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.config import field_specs, param, validate
 from terrain_mapping.domain.errors import ConfigError
 
 __all__ = ["MapperConfig", "ScanResult", "TerrainMapper"]
@@ -61,7 +61,8 @@ class MapperConfig:
     """Every parameter of the mapper core (defaults: the paper's Tables 3–4 and DESIGN §7)."""
 
     method: Method = param("gmm", "mapping method", choices=METHODS)
-    update_rule: UpdateRule = param("replace", "cell update rule of the gmm method", choices=UPDATE_RULES)
+    update_rule: UpdateRule = param("replace", "cell update rule of the gmm method", choices=UPDATE_RULES,
+                                   live=True)
     sigma_v_max: float = param(17.0, "keep points with sigma_v below this, metres", low=0.0,
                                low_exclusive=True)
     window_scans: int = param(12, "scans accumulated in the GMM window", low=1, high=1000)
@@ -71,8 +72,9 @@ class MapperConfig:
                        low_exclusive=True)
     max_iter: int = param(100, "EM iterations at most", low=1, high=10000)
     reg_covar: float = param(1e-6, "added to covariance diagonals, m^2", low=0.0, low_exclusive=True)
-    tau_alt: float = param(3.0, "replace: |z - z_cell| must exceed this, metres", low=0.0)
-    tau_gamma: float = param(0.8, "gamma_max must exceed this to update a cell", low=0.0, high=1.0)
+    tau_alt: float = param(3.0, "replace: |z - z_cell| must exceed this, metres", low=0.0, live=True)
+    tau_gamma: float = param(0.8, "gamma_max must exceed this to update a cell", low=0.0, high=1.0,
+                             live=True)
     nested: bool = param(True, "try the nested GMM refinement")
     nested_sigma_z_min: float = param(_N.sigma_z_min, "nested: component z std above this, metres", low=0.0)
     nested_rho_min: float = param(_N.rho_min, "nested: z std / z range above this", low=0.0, high=1.0)
@@ -94,21 +96,21 @@ class MapperConfig:
     prior_sigma_m: float = param(2.0, "fuse: 1-sigma error of the preloaded heights, metres", low=0.0,
                                  low_exclusive=True)
     fuse_change_k: float = param(3.0, "fuse (sigma_v): change test threshold in standard deviations", low=0.0,
-                                 low_exclusive=True)
+                                 low_exclusive=True, live=True)
     fuse_min_reset_points: int = param(2, "fuse: points of evidence a cell needs before a change resets it",
-                                       low=1, high=1000)
+                                       low=1, high=1000, live=True)
     fuse_error_model: FuseErrorModel = param(
         "stated", "fuse: stated (a point's error at its post from sigma_v, sigma_h and the map's slope; "
         "gated evidence; a change test with a false-alarm budget per cell) or sigma_v (the rule before it)",
         choices=FUSE_ERROR_MODELS)
     fuse_tau_gamma: float = param(0.0, "fuse (stated): points need gamma_max above this to count; 0 takes "
                                   "every point, weighted by gamma (a hard gate selects points by height)",
-                                  low=0.0, high=1.0)
+                                  low=0.0, high=1.0, live=True)
     fuse_gate_k: float = param(3.0, "fuse (stated): a point disagrees with its cell beyond this many "
-                               "standard deviations", low=0.0, low_exclusive=True, high=100.0)
+                               "standard deviations", low=0.0, low_exclusive=True, high=100.0, live=True)
     fuse_small_change_k: float = param(4.0, "fuse (stated): a cell resets when its agreeing mean departs "
                                        "from its base by more than this many standard deviations",
-                                       low=0.0, low_exclusive=True, high=100.0)
+                                       low=0.0, low_exclusive=True, high=100.0, live=True)
     fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
                                         "preloaded map's local slope (needs a fractional cell lookup)")
     z_min_m: float = param(-500.0, "lowest plausible point height, metres MSL (Dead Sea -430 m)",
@@ -128,6 +130,11 @@ class MapperConfig:
         return NestedConfig(sigma_z_min=self.nested_sigma_z_min, rho_min=self.nested_rho_min,
                             n_min=self.nested_n_min, sub_min_points=self.nested_sub_min_points,
                             bic_improvement=self.nested_bic_improvement, k_min=self.k_min, k_max=self.k_max)
+
+
+#: The fields of :class:`MapperConfig` a running mapper can take a new value of
+#: (:meth:`TerrainMapper.reconfigure`).
+_LIVE = {spec.name: spec.live for spec in field_specs(MapperConfig)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,19 +192,84 @@ class TerrainMapper:
             z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
         )
         # Only fuse carries points to their posts: the projection's slope and curvature layers cost a
-        # pass over the whole map, which the other rules need not pay.
-        fuse = self.config.method == "gmm" and self.config.update_rule == "fuse"
-        self._projection = (PostProjection(elevation, fractional_lookup)
-                            if fuse and fractional_lookup else None)
-        if fuse and self.config.fuse_error_model == "stated" and self._projection is None:
-            raise ConfigError("update_rule fuse with fuse_error_model stated needs the map's "
-                              "fractional_lookup (PostGrid.fractional_cells_of_xy) for the slope; pass it, "
-                              "or set fuse_error_model: sigma_v")
+        # pass over the whole map, which the other rules need not pay. The preload is kept (not copied)
+        # so that a switch to fuse while running (:meth:`reconfigure`) can build them from it then.
+        self._preload = elevation
+        self._fractional_lookup = fractional_lookup
+        self._projection: PostProjection | None = None
+        self._check_projection(self.config)
+        self._build_projection()
         self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
         self._warm: dict[int, GaussianMixtureModel] | None = None
         self._scans_since_cold = 0
         self._nested_cfg = self.config.nested_config()
         self._last_nested: NestedResult | None = None
+
+    def _uses_fuse(self, config: MapperConfig) -> bool:
+        return config.method == "gmm" and config.update_rule == "fuse"
+
+    def _check_projection(self, config: MapperConfig) -> None:
+        """Refuse ``config`` if its rule needs the map's slope and this mapper has no fractional lookup."""
+        if (self._uses_fuse(config) and config.fuse_error_model == "stated"
+                and self._fractional_lookup is None):
+            raise ConfigError("update_rule fuse with fuse_error_model stated needs the map's "
+                              "fractional_lookup (PostGrid.fractional_cells_of_xy) for the slope; pass it, "
+                              "or set fuse_error_model: sigma_v")
+
+    def _build_projection(self) -> None:
+        if self._uses_fuse(self.config) and self._fractional_lookup is not None and self._projection is None:
+            self._projection = PostProjection(self._preload, self._fractional_lookup)
+
+    def check_reconfigure(self, config: MapperConfig) -> dict[str, tuple[object, object]]:
+        """The fields ``config`` changes, ``{name: (old, new)}``, if this mapper can take it while running.
+
+        Raises
+        ------
+        ConfigError
+            ``config`` changes a field that is fixed once the mapper is built (one not declared ``live``:
+            the method, the GMM window and fit, the point filter, the fuse error model, the preload's
+            accuracy, the seed), or switches to ``fuse`` with the ``stated`` error model on a mapper built
+            without a fractional lookup.
+        """
+        changes = {spec.name: (getattr(self.config, spec.name), getattr(config, spec.name))
+                   for spec in field_specs(MapperConfig)
+                   if getattr(self.config, spec.name) != getattr(config, spec.name)}
+        fixed = sorted(name for name in changes if not _LIVE[name])
+        if fixed:
+            raise ConfigError(f"MapperConfig.{fixed[0]} is fixed once the mapper is built; only "
+                              f"{', '.join(n for n, live in _LIVE.items() if live)} can change while it runs")
+        self._check_projection(config)
+        return changes
+
+    def reconfigure(self, config: MapperConfig) -> dict[str, tuple[object, object]]:
+        """Take ``config`` from the next scan on; returns the fields that changed, ``{name: (old, new)}``.
+
+        Only the fields declared ``live`` may differ (:meth:`check_reconfigure`): the update rule and its
+        thresholds. Call it between scans. Nothing changes when it raises.
+
+        Switching to ``fuse`` while running: the map as it stands becomes each cell's base, with its
+        ``variance`` layer — ``prior_sigma_m²`` wherever ``fuse`` has not written, which includes the
+        cells ``replace`` wrote (that rule keeps no variance), so those start as trusted as the preload.
+        The slope layers of the ``stated`` error model are built then, from the preload. Switching away
+        from ``fuse`` drops its evidence per cell, so a later switch back starts from the map as it then
+        stands, not from evidence that ``replace`` has overwritten since. A new fuse threshold applies to
+        the points of the next scans; the evidence already gathered stays as it was judged.
+
+        Raises
+        ------
+        ConfigError
+            As :meth:`check_reconfigure`.
+        """
+        changes = self.check_reconfigure(config)
+        was_fuse = self._uses_fuse(self.config)
+        self.config = config
+        if was_fuse and not self._uses_fuse(config):
+            self.map.drop_fuse_state()
+        self._build_projection()
+        if changes:
+            logger.debug("mapper reconfigured: %s", ", ".join(f"{k} {a!r} -> {b!r}"
+                                                             for k, (a, b) in changes.items()))
+        return changes
 
     @property
     def last_nested(self) -> NestedResult | None:

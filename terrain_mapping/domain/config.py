@@ -1,9 +1,12 @@
 """Typed, validated configuration dataclasses.
 
 Each component has one frozen dataclass whose fields are declared with :func:`param`. The field carries
-its description and allowed range, so the same declaration serves three readers: the dataclass validates
+its description and allowed range, so the same declaration serves every reader: the dataclass validates
 itself once in ``__post_init__`` (call :func:`validate` there), the ROS node declares one parameter per
-field with a descriptor built from it, and the YAML files use the field names.
+field with a descriptor built from it, ``--help`` and the shipped parameter files describe it, and the
+YAML files use the field names. A field declared ``live=True`` may change while the component runs (its
+ROS parameter is writable and applied by the node); every other field is fixed once the component is
+built (its ROS parameter is read-only).
 
 Example
 -------
@@ -45,6 +48,19 @@ class FieldSpec:
     high: float | None = None
     choices: tuple[Any, ...] | None = None
     low_exclusive: bool = False
+    #: Whether the value may change while the component runs (see the module docstring).
+    live: bool = False
+
+    @property
+    def type_name(self) -> str:
+        """The value's type as a ROS parameter: ``bool``, ``int``, ``double`` or ``string``."""
+        if isinstance(self.default, bool):
+            return "bool"
+        if isinstance(self.default, int):
+            return "int"
+        if isinstance(self.default, float):
+            return "double"
+        return "string"
 
     def allowed(self) -> str:
         """Human-readable allowed values, e.g. ``[1, 4]`` or ``one of replace, fuse``."""
@@ -67,14 +83,19 @@ def param(
     high: float | None = None,
     choices: tuple[Any, ...] | None = None,
     low_exclusive: bool = False,
+    live: bool = False,
 ) -> Any:
-    """Declare a config field with its default, description and allowed range or choices."""
+    """Declare a config field with its default, description and allowed range or choices.
+
+    ``live=True`` says the component can take a new value while it runs (see the module docstring).
+    """
     meta = {
         "description": description,
         "low": low,
         "high": high,
         "choices": choices,
         "low_exclusive": low_exclusive,
+        "live": live,
     }
     if isinstance(default, (list, dict, set)):
         raise TypeError("config defaults must be immutable; use a tuple")
@@ -96,6 +117,7 @@ def field_specs(cls_or_obj: Any) -> list[FieldSpec]:
                 high=f.metadata["high"],
                 choices=f.metadata["choices"],
                 low_exclusive=f.metadata["low_exclusive"],
+                live=f.metadata.get("live", False),
             )
         )
     return specs

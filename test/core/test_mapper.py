@@ -270,3 +270,68 @@ def test_the_scan_footprint_spans_exactly_the_cells_of_the_filtered_points() -> 
     assert res.footprint == (rows[inside].min(), rows[inside].max(), cols[inside].min(), cols[inside].max())
     empty = np.zeros(0, dtype=pts.dtype)
     assert mapper.process_scan(1, empty).footprint is None
+
+
+# -- reconfiguring a running mapper (the node's live parameters) -------------------------------------
+def assert_same_updates(a, b) -> None:
+    for field in ("rows", "cols", "old", "new", "gamma"):
+        np.testing.assert_array_equal(getattr(a.updates, field), getattr(b.updates, field))
+
+
+def test_a_mapper_switched_to_fuse_before_its_first_scan_maps_as_one_built_with_fuse() -> None:
+    switched = TerrainMapper(preload(), lookup, fractional_lookup=fractional_lookup)
+    changes = switched.reconfigure(MapperConfig(update_rule="fuse"))
+    built = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
+                          fractional_lookup=fractional_lookup)
+    assert changes == {"update_rule": ("replace", "fuse")}
+    for k in range(4):
+        a, b = switched.process_scan(k, scan(k, change=30.0)), built.process_scan(k, scan(k, change=30.0))
+        assert a.stats.update_rule == b.stats.update_rule == "fuse"
+        assert_same_updates(a, b)
+    assert sum(len(switched.process_scan(k, scan(k, change=30.0)).updates) for k in range(4, 8)) > 0
+
+
+def test_a_switch_to_fuse_mid_run_takes_the_map_as_it_stands_as_its_base() -> None:
+    mapper = TerrainMapper(preload(), lookup, fractional_lookup=fractional_lookup)
+    for k in range(3):
+        mapper.process_scan(k, scan(k, change=30.0))
+    replaced = mapper.map.elevation.copy()
+    assert not np.array_equal(replaced, preload())  # replace wrote cells: the base differs from the preload
+    mapper.reconfigure(MapperConfig(update_rule="fuse"))
+    res = mapper.process_scan(3, scan(3, change=30.0))
+    evidence = mapper.map.fuse_evidence
+    assert res.stats.update_rule == "fuse" and evidence is not None
+    # The cells replace wrote and this scan left alone have the replaced height as their base.
+    written = np.flatnonzero(replaced.reshape(-1) != preload().reshape(-1))
+    quiet = np.setdiff1d(written, res.updates.rows * SHAPE[1] + res.updates.cols)
+    assert quiet.size > 0
+    base, _ = evidence.base_of(quiet)
+    np.testing.assert_array_equal(base, replaced.reshape(-1)[quiet])
+
+
+def test_switching_away_from_fuse_drops_its_evidence() -> None:
+    mapper = TerrainMapper(preload(), lookup, MapperConfig(update_rule="fuse"),
+                           fractional_lookup=fractional_lookup)
+    mapper.process_scan(0, scan(0))
+    assert mapper.map.fuse_evidence is not None
+    mapper.reconfigure(MapperConfig(update_rule="replace"))
+    assert mapper.map.fuse_evidence is None
+    assert mapper.process_scan(1, scan(1, change=30.0)).stats.update_rule == "replace"
+
+
+def test_reconfigure_refuses_a_field_fixed_at_construction_naming_it_and_changes_nothing() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    before = mapper.config
+    with pytest.raises(ConfigError, match=r"MapperConfig\.window_scans is fixed.*update_rule, tau_alt"):
+        mapper.reconfigure(MapperConfig(window_scans=6, tau_alt=5.0))
+    assert mapper.config is before
+    assert mapper.reconfigure(MapperConfig(tau_alt=5.0, tau_gamma=0.9)) == {
+        "tau_alt": (3.0, 5.0), "tau_gamma": (0.8, 0.9)}
+    assert mapper.config.tau_alt == 5.0
+
+
+def test_a_switch_to_the_stated_fuse_model_is_refused_without_the_fractional_lookup() -> None:
+    mapper = TerrainMapper(preload(), lookup)
+    with pytest.raises(ConfigError, match=r"fractional_lookup.*fuse_error_model: sigma_v"):
+        mapper.check_reconfigure(MapperConfig(update_rule="fuse"))
+    assert mapper.config.update_rule == "replace"

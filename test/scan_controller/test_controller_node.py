@@ -137,7 +137,13 @@ def test_the_cell_count_readings_are_declared_parameters_with_their_choices():
                 desc = controller.describe_parameter(name)
                 assert desc.additional_constraints == "allowed: one of window, scan"
                 assert "deciding scan" in desc.description
-            assert controller.describe_parameter("increase_min_cells").integer_range[0].from_value == 0
+            # A read-only parameter carries its range for the tools; a live one states it (the config
+            # checks it, so a refusal while running reads as one at start).
+            fixed = controller.describe_parameter("scans_per_cycle")
+            assert fixed.read_only and fixed.integer_range[0].from_value == 1
+            live = controller.describe_parameter("increase_min_cells")
+            assert not live.read_only and not live.integer_range
+            assert live.additional_constraints == "allowed: [0, 1e+07]"
         finally:
             controller.destroy_node()
         with pytest.raises(ConfigError, match=r"increase_cells_over.*window, scan"):

@@ -275,3 +275,39 @@ def test_malformed_inputs_are_refused_with_the_value():
         ControllerInput(0, 0.9, -1)
     with pytest.raises(ControllerInputError, match=r"gamma_max_mean = 1.2"):
         ControllerInput(0, 1.2, 3)
+
+
+# -- reconfiguring a running policy (the node's live parameters) -------------------------------------
+def test_a_lower_increase_threshold_counts_the_scans_already_seen():
+    p = ResponsibilityPolicy()
+    assert [d.rule for d in feed(p, [0.8] * 11, 50)] == ["hold"] * 11  # below 0.85: no streak
+    assert p.reconfigure(ControllerConfig(increase_resp=0.75)) == {"increase_resp": (0.85, 0.75)}
+    assert feed(p, [0.8], 50, start=11)[0].rule == "increase"  # the 11 scans before count as high now
+
+
+def test_a_longer_window_keeps_the_history_and_waits_for_more_scans():
+    p = ResponsibilityPolicy()
+    feed(p, [0.9] * 11, 50)
+    p.reconfigure(ControllerConfig(increase_cycles=4))  # 16 scans from now on
+    out = feed(p, [0.9] * 5, 50, start=11)
+    assert [d.rule for d in out] == ["hold"] * 4 + ["increase"]
+
+
+def test_bounds_that_exclude_the_limit_in_force_clip_it_at_once_and_restart_the_streaks():
+    p = ResponsibilityPolicy()
+    feed(p, [0.9] * 30, 50)  # increases on scans 11 and 23
+    assert p.limit_deg == 3.0
+    p.reconfigure(ControllerConfig(max_limit_deg=2.0))
+    assert p.limit_deg == 2.0
+    out = feed(p, [0.9] * 12, 50, start=30)
+    assert out[0].limit_deg == 2.0 and out[0].rule == "hold"
+    # The clip is a change at scan 29 (not 23): 11 fresh scans hold, the 12th (41) resets to 1°.
+    assert [d.rule for d in out[:11]] == ["hold"] * 11 and out[11].rule == "reset"
+
+
+def test_reconfigure_refuses_the_fields_that_describe_the_radar_or_the_policy():
+    p = ResponsibilityPolicy()
+    for kwargs in ({"scans_per_cycle": 2}, {"scan_period_s": 0.5}, {"policy": "update_count"}):
+        with pytest.raises(ConfigError, match=rf"ControllerConfig\.{next(iter(kwargs))} is fixed"):
+            p.reconfigure(ControllerConfig(**kwargs))
+    assert p.config == ControllerConfig()
