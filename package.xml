@@ -16,6 +16,7 @@
   <depend>rosgraph_msgs</depend>
   <depend>diagnostic_msgs</depend>
   <depend>terrain_mapping_msgs</depend>
+  <exec_depend>ament_index_python</exec_depend>
 
   <!-- Python libraries the code imports at run time (rosdep keys; this repository installs them from
        requirements.txt + constraints.txt, see the README). -->

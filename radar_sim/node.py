@@ -59,10 +59,12 @@ from terrain_mapping.ros.diagnostics import (
     reason_of,
 )
 from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
+from terrain_mapping.ros.package_paths import resolve_path
 from terrain_mapping.ros.params import declare_config, descriptor_for
 
-__all__ = ["LockstepTimeout", "RadarSimNode", "SimConfig", "main"]
+__all__ = ["INTERFACE", "LockstepTimeout", "RadarSimNode", "SimConfig", "main"]
 
 class LockstepTimeout(TerrainMappingError):
     """Lockstep waited longer than ``sim.command_timeout_s`` for a command."""
@@ -72,7 +74,9 @@ class LockstepTimeout(TerrainMappingError):
 class SimConfig:
     """How the node runs the radar (its ROS parameters besides ``radar.*``)."""
 
-    scenario_file: str = param("", "scenario YAML whose terrain: and flight: sections define the world")
+    scenario_file: str = param(
+        "", "scenario YAML whose terrain: and flight: sections define the world (a path or package://...)"
+    )
     mode: RunMode = param(
         "lockstep",
         "lockstep (wait for each command) or realtime (4 Hz wall clock)",
@@ -93,6 +97,25 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+
+
+#: What ``radar_sim --help`` says (checked against the publishers and subscriptions the node creates).
+INTERFACE = NodeInterface(
+    name="radar_sim",
+    summary=(
+        "The simulated phased-array radar. It flies the flight of a scenario file over the scenario's "
+        "terrain (with the terrain changes the preloaded map does not know) and publishes one scan of "
+        "radar points per scan period, steering its azimuth limit by the scan controller's commands. In "
+        "lockstep mode it publishes the next scan when the command for it has come (deterministic, as "
+        "fast as the graph runs); in realtime mode it scans at 4 Hz of wall time. It drives the sim "
+        "time (the clock topic)."
+    ),
+    params=(("sim.", SimConfig), ("radar.", RadarConfig)),
+    subscribes=(topics.AZIMUTH_COMMAND,),
+    publishes=(topics.RADAR_SCAN, topics.RADAR_POINTS, topics.CLOCK, topics.DIAGNOSTICS),
+    path_params=("sim.scenario_file",),
+    example="--ros-args -p sim.scenario_file:=package://terrain_mapping/config/demo.yaml -p sim.scans:=20",
+)
 
 
 class RadarSimNode(Node):
@@ -173,12 +196,15 @@ class RadarSimNode(Node):
     def _model_from_scenario(self, radar_config: RadarConfig) -> RadarModel:
         if not self.sim.scenario_file:
             raise ScenarioError(
-                "radar_sim needs the parameter sim.scenario_file (a scenario YAML with "
-                "terrain: and flight:) when no model is injected"
+                "radar_sim needs a scenario to fly: set sim.scenario_file to a scenario YAML with terrain: "
+                "and flight: sections, e.g. radar_sim --ros-args -p "
+                "sim.scenario_file:=package://terrain_mapping/config/demo.yaml (see radar_sim --help)"
             )
-        world = load_scenario_terrain(self.sim.scenario_file)
+        path = resolve_path(self.sim.scenario_file, parameter="sim.scenario_file")
+        world = load_scenario_terrain(path)
         if world.flight is None:
-            raise ScenarioError(f"{self.sim.scenario_file}: radar_sim needs a flight: section")
+            raise ScenarioError(f"{path}: radar_sim needs a flight: section (start, heading_deg, speed_mps, "
+                                "altitude_m) in the scenario file sim.scenario_file names")
         return RadarModel(world.truth, world.flight, radar_config)
 
     # -- publishing -------------------------------------------------------------------------------
@@ -284,7 +310,8 @@ class RadarSimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(lambda: RadarSimNode(raise_on_failure=True), args)
+    """``radar_sim`` (``ros2 run terrain_mapping radar_sim``); ``args`` as ``sys.argv``."""
+    return spin_node(lambda: RadarSimNode(raise_on_failure=True), args, interface=INTERFACE)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,10 @@
 
 Subscribes ``/terrain/stats`` (MapperStats) and publishes ``/scan_controller/command`` (AzimuthCommand)
 for every stats message: the limit the radar uses from the next scan on, and the rule that fired.
-All thresholds are ROS parameters (declared with descriptors from :class:`ControllerConfig`).
+All thresholds are ROS parameters (declared with descriptors from :class:`ControllerConfig`); the live
+ones (limits, step, thresholds, cycles, cell counts, reset time) may be set while the node runs and apply
+from the next stats on (:meth:`~scan_controller.policy.AzimuthPolicy.reconfigure`), the others
+(``scan_period_s``, ``scans_per_cycle``, ``policy``) are read-only.
 
 Every stats message is answered, so a lockstep radar never waits for a command that will not come:
 stats that break the MapperStats contract (a field missing, a NaN or out-of-range number, an unknown
@@ -40,12 +43,30 @@ from terrain_mapping.ros.diagnostics import (
     safe_int,
 )
 from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
-from terrain_mapping.ros.params import declare_config
+from terrain_mapping.ros.params import LiveParameters, LiveSection, declare_config
 
-__all__ = ["ScanControllerNode", "main"]
+__all__ = ["INTERFACE", "ScanControllerNode", "main"]
 
 _UINT32_MAX = 2**32 - 1
+
+#: What ``scan_controller --help`` says (checked against the publishers and subscriptions the node creates).
+INTERFACE = NodeInterface(
+    name="scan_controller",
+    summary=(
+        "The adaptive azimuth scan controller (the paper's Table 1). For each scan's mapper statistics it "
+        "commands the azimuth limit the radar uses from the next scan on: wider after three scan cycles "
+        "whose points the mixture explains well (mean maximum responsibility at or above increase_resp, "
+        "with enough updated cells), narrower after two cycles explained poorly, back to the initial "
+        "limit after reset_after_s without a change. Every statistics message is answered, so a lockstep "
+        "radar never waits in vain."
+    ),
+    params=(("", ControllerConfig),),
+    subscribes=(topics.MAPPER_STATS,),
+    publishes=(topics.AZIMUTH_COMMAND, topics.DIAGNOSTICS),
+    example="--ros-args -p increase_resp:=0.9 -p max_limit_deg:=3.0",
+)
 
 
 class ScanControllerNode(Node):
@@ -63,6 +84,11 @@ class ScanControllerNode(Node):
         overrides = dataclasses.asdict(config) if config is not None else None
         self.config = declare_config(self, ControllerConfig, overrides=overrides)
         self.policy = make_policy(self.config)
+        self.live = LiveParameters(
+            self,
+            [LiveSection("", self.config, check=self.policy.check_reconfigure, apply=self._set_config)],
+            when=self._from_scan,
+        )
         self.commands_sent = 0
         self.scans_processed = 0
         self.health = InputHealth("scan_controller")
@@ -77,6 +103,17 @@ class ScanControllerNode(Node):
         )
         self.diagnostics = DiagnosticsReporter(self, self.status)
 
+    # -- live parameters --------------------------------------------------------------------------
+    def _set_config(self, config: ControllerConfig) -> None:
+        self.policy.reconfigure(config)
+        self.config = config
+
+    def _from_scan(self) -> str:
+        """Which stats a change applies from: those of the scan after the last one judged."""
+        last = self.policy.sequence.last
+        return f"from the stats of scan {0 if last is None else last + 1}"
+
+    # -- stats ------------------------------------------------------------------------------------
     def _on_stats(self, stats: MapperStats) -> None:
         t0 = time.perf_counter()
         self.health.received += 1
@@ -129,7 +166,8 @@ class ScanControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(lambda: ScanControllerNode(), args)
+    """``scan_controller`` (``ros2 run terrain_mapping scan_controller``); ``args`` as ``sys.argv``."""
+    return spin_node(lambda: ScanControllerNode(), args, interface=INTERFACE)
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ TOP = "terrain_mapping"
 RCLPY_ALLOWED = (
     "terrain_mapping.ros.params",
     "terrain_mapping.ros.node_main",
+    "terrain_mapping.ros.node_logging",
     "terrain_mapping.ros.diagnostics_reporter",
     "terrain_mapping.nodes.",
     "radar_sim.node",

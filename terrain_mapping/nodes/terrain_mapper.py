@@ -14,6 +14,12 @@ scans of a run goes out with the next scan, or when the graph runner publishes t
 
 The service ``~/save_map`` writes the whole map (every layer) to a GeoTIFF.
 
+Parameters ``map.*`` (:class:`MapNodeConfig`) and ``mapper.*``
+(:class:`~terrain_mapping.core.mapper.MapperConfig`) are read-only once the node runs, but for the live
+ones (the update rule and its thresholds, the elevation period and margin; ``terrain_mapper --help``
+lists them): a change is checked by the config and the core
+(:meth:`~terrain_mapping.core.mapper.TerrainMapper.reconfigure`) and applies from the next scan.
+
 Bad input never kills the node. A scan that breaks the RadarScan contract (a malformed cloud, a wrong or
 empty frame, a number out of its range; see :func:`~terrain_mapping.ros.conversions.radar_scan_from_msg`),
 that was cast in another map frame than this map's (its ``map_origin`` differs by more than
@@ -73,10 +79,12 @@ from terrain_mapping.ros.diagnostics import (
     safe_int,
 )
 from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
-from terrain_mapping.ros.params import declare_config
+from terrain_mapping.ros.package_paths import resolve_path
+from terrain_mapping.ros.params import LiveParameters, LiveSection, declare_config
 
-__all__ = ["MapNodeConfig", "TerrainMapperNode", "main", "save_map_geotiff"]
+__all__ = ["INTERFACE", "MapNodeConfig", "TerrainMapperNode", "main", "save_map_geotiff"]
 
 
 @dataclass(frozen=True)
@@ -84,7 +92,8 @@ class MapNodeConfig:
     """The node's own parameters (besides ``mapper.*``)."""
 
     terrain_source: str = param(
-        "", "preloaded map: sample:jacksboro, synthetic:rough|moderate|smooth or a DTED/GeoTIFF path"
+        "", "preloaded map: sample:jacksboro, synthetic:rough|moderate|smooth, or a DTED/GeoTIFF file "
+        "(a path or package://...)"
     )
     terrain_seed: int = param(0, "seed of a synthetic terrain source", low=0)
     spacing_arcsec: float = param(
@@ -97,6 +106,7 @@ class MapNodeConfig:
         low=0.0,
         high=3600.0,
         low_exclusive=True,
+        live=True,
     )
     scan_queue_depth: int = param(
         1000,
@@ -106,11 +116,33 @@ class MapNodeConfig:
         high=100000,
     )
     region_margin_cells: int = param(
-        30, f"cells around the recent scans' footprint in {topics.ELEVATION}", low=0, high=100000
+        30, f"cells around the recent scans' footprint in {topics.ELEVATION}", low=0, high=100000, live=True
     )
 
     def __post_init__(self) -> None:
         validate(self)
+
+
+#: What ``terrain_mapper --help`` says (checked against the publishers, subscriptions and services the
+#: node creates).
+INTERFACE = NodeInterface(
+    name="terrain_mapper",
+    summary=(
+        "Refines a preloaded elevation map with radar scans. For each scan it fits a Gaussian mixture to "
+        "the radar points of the last 3 s, takes each point's maximum responsibility as its confidence, "
+        "updates the map cells where the radar disagrees with confidence (rule replace, the paper's, or "
+        "fuse), and publishes the scan's statistics, the cells it changed and, at most once per "
+        "map.elevation_period_s of sim time, the map around the flight. The service save_map writes the "
+        "whole map to a GeoTIFF (ros2 service call /terrain_mapper/save_map "
+        "terrain_mapping_msgs/srv/SaveMap \"{path: map.tif}\")."
+    ),
+    params=(("map.", MapNodeConfig), ("mapper.", MapperConfig)),
+    subscribes=(topics.RADAR_SCAN,),
+    publishes=(topics.MAPPER_STATS, topics.GRID_UPDATES, topics.ELEVATION, topics.DIAGNOSTICS),
+    services=((topics.SAVE_MAP_SERVICE, "terrain_mapping_msgs/srv/SaveMap"),),
+    path_params=("map.terrain_source",),
+    example="--ros-args -p map.terrain_source:=sample:jacksboro -p mapper.update_rule:=fuse",
+)
 
 
 class TerrainMapperNode(Node):
@@ -150,6 +182,16 @@ class TerrainMapperNode(Node):
             mapper, grid = self._mapper_from_source(config)
         self.mapper = mapper
         self.grid = grid
+        self.live = LiveParameters(
+            self,
+            [
+                LiveSection("map.", self.node_config, apply=self._set_node_config),
+                LiveSection(
+                    "mapper.", mapper.config, check=mapper.check_reconfigure, apply=mapper.reconfigure
+                ),
+            ],
+            when=self._from_scan,
+        )
         self.scans_processed = 0
         self.scans_skipped = 0
         self.scans_dropped = 0
@@ -184,15 +226,26 @@ class TerrainMapperNode(Node):
         source = self.node_config.terrain_source
         if not source:
             raise ScenarioError(
-                "terrain_mapper needs the parameter map.terrain_source (a DEM path, "
-                "sample:jacksboro or synthetic:...) when no mapper is injected"
+                "terrain_mapper needs a preloaded map: set map.terrain_source to a DTED/GeoTIFF file, "
+                "sample:jacksboro or synthetic:rough|moderate|smooth, e.g. terrain_mapper --ros-args -p "
+                "map.terrain_source:=sample:jacksboro (see terrain_mapper --help)"
             )
-        dem = load_terrain(source, seed=self.node_config.terrain_seed)
+        dem = load_terrain(resolve_path(source, parameter="map.terrain_source"),
+                           seed=self.node_config.terrain_seed)
         grid, preload = resample_to_posts(dem, spacing_arcsec=self.node_config.spacing_arcsec)
         mapper = TerrainMapper(
             preload, grid.cells_of_xy, config, fractional_lookup=grid.fractional_cells_of_xy
         )
         return mapper, grid
+
+    # -- live parameters --------------------------------------------------------------------------
+    def _set_node_config(self, config: MapNodeConfig) -> None:
+        self.node_config = config
+
+    def _from_scan(self) -> str:
+        """Which scan a change applies from: the one after the last scan mapped."""
+        last = self.sequence.last
+        return f"from scan {0 if last is None else last + 1}"
 
     # -- scans ------------------------------------------------------------------------------------
     @property
@@ -345,7 +398,8 @@ def save_map_geotiff(path: str, mapper: TerrainMapper, grid: PostGrid) -> Path:
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node(lambda: TerrainMapperNode(), args)
+    """``terrain_mapper`` (``ros2 run terrain_mapping terrain_mapper``); ``args`` as ``sys.argv``."""
+    return spin_node(lambda: TerrainMapperNode(), args, interface=INTERFACE)
 
 
 if __name__ == "__main__":

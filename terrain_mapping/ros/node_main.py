@@ -1,5 +1,10 @@
 """The Jazzy node skeleton shared by the three executables (``ros2 run terrain_mapping <exe>``).
 
+Conventions. ``<exe> --help`` describes the node without starting ROS
+(:mod:`terrain_mapping.ros.node_help`); everything the process says goes through rclpy's logger, the
+cores' Python logging included (:mod:`terrain_mapping.ros.node_logging`), so ``--ros-args --log-level``
+governs it and it reaches /rosout.
+
 Signals. rclpy's own handlers (installed by ``rclpy.init`` on the default context) shut the context down
 from inside the signal handler, while a callback may still be running: the callback's next rclpy call
 then fails with ``RCLError: context is not valid``. So the skeleton asks rclpy for no handlers and
@@ -27,12 +32,19 @@ from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
-from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.domain.errors import ConfigError, TerrainMappingError
+from terrain_mapping.ros.node_help import NodeInterface, render_help
+from terrain_mapping.ros.node_logging import python_logging_to_rclpy
 
-__all__ = ["STOP_SIGNALS", "SUPERVISOR_PID_ENV", "StopSignals", "die_with_supervisor", "quietly", "spin_node"]
+__all__ = [
+    "STOP_SIGNALS", "SUPERVISOR_PID_ENV", "StopSignals", "die_with_supervisor", "log_start", "quietly",
+    "spin_node", "user_args",
+]
 
 log = logging.getLogger(__name__)
 
@@ -132,45 +144,105 @@ def quietly(what: str, action: Callable[[], object]) -> None:
         log.debug("%s during shutdown: %s", what, exc)
 
 
-def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """``rclpy.init`` → build the node → spin until a stop signal → clean shutdown; returns the exit code.
+def user_args(argv: list[str]) -> list[str]:
+    """The arguments of ``argv`` (``sys.argv`` form, program first) that are not ROS arguments.
+
+    Raises
+    ------
+    ConfigError
+        The ROS arguments cannot be read (e.g. ``-p`` without ``NAME:=VALUE``).
+    """
+    try:
+        return list(remove_ros_args(argv)[1:])
+    except Exception as exc:  # RCLError from rcl's parser
+        raise ConfigError(f"the ROS arguments cannot be read: {exc}") from exc
+
+
+def log_start(node: Node, interface: NodeInterface) -> None:
+    """Say that the node runs: its topics and live parameters (info), every parameter's value (debug)."""
+    live = len(interface.live_parameters())
+    settable = f"; {live} parameters can be set while it runs (see --help)" if live else ""
+    node.get_logger().info(
+        f"running: subscribes {', '.join(interface.subscribes) or 'nothing'}; publishes "
+        f"{', '.join(interface.publishes) or 'nothing'}{settable}"
+    )
+    names = sorted(node.list_parameters([], 0).names)  # depth 0: every parameter
+    values = ", ".join(f"{p.name}={p.value!r}" for p in node.get_parameters(names))
+    log.debug("parameters of %s: %s", node.get_name(), values)
+
+
+def spin_node(factory: Callable[[], Node], args: list[str] | None = None, *,
+              interface: NodeInterface) -> int:
+    """``--help``, or ``rclpy.init`` → build the node → spin until a stop signal → clean shutdown.
+
+    Returns the exit code. ``args`` are as ``sys.argv`` (the program first; default ``sys.argv``).
+
+    ``-h``/``--help`` prints :func:`~terrain_mapping.ros.node_help.render_help` of ``interface`` and
+    returns 0 without starting ROS; any other argument outside ``--ros-args`` is refused (exit 2), since a
+    parameter given without ``--ros-args`` would be ignored. Output goes through rclpy's logger, Python
+    logging records included (:mod:`terrain_mapping.ros.node_logging`).
 
     A :class:`TerrainMappingError` raised while building or spinning the node (an invalid parameter, a
-    missing DEM) is reported in one line and gives exit code 2, instead of a traceback. SIGINT, SIGTERM
-    and SIGHUP end the node cleanly with exit code 0 (a node's run has no end of its own: a stop is how
-    it ends); a signal during start-up abandons the start-up, also with 0. A node whose supervisor is
-    already gone exits with 1 at once.
+    missing DEM) is logged in one line (severity fatal) and gives exit code 2, instead of a traceback.
+    SIGINT, SIGTERM and SIGHUP end the node cleanly with exit code 0 (a node's run has no end of its own:
+    a stop is how it ends); a signal during start-up abandons the start-up, also with 0. A node whose
+    supervisor is already gone exits with 1 at once.
     """
-    logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
+    name = interface.name
+    argv = list(sys.argv if args is None else args)
+    try:
+        extra = user_args(argv)
+    except ConfigError as exc:
+        print(f"{name}: error: {exc}; see {name} --help", file=sys.stderr)
+        return 2
+    if "-h" in extra or "--help" in extra:
+        sys.stdout.write(render_help(interface))
+        return 0
+    if extra:
+        print(f"{name}: error: unknown argument {extra[0]!r}; parameters go after --ros-args "
+              f"(e.g. {name} --ros-args -p NAME:=VALUE); see {name} --help", file=sys.stderr)
+        return 2
     if not die_with_supervisor():
-        print("error: the supervising process is gone; not starting", file=sys.stderr)
+        print(f"{name}: error: the supervising process is gone; not starting", file=sys.stderr)
         return 1
     node: Node | None = None
     executor: SingleThreadedExecutor | None = None
     with StopSignals(raise_until_armed=True) as stop:
         try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-            node = factory()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            stop.arm()
-            while not stop.requested:
-                executor.spin_once(timeout_sec=0.1)
-        except TerrainMappingError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+            try:
+                rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+            except Exception as exc:  # RCLError: rcl refused the ROS arguments
+                print(f"{name}: error: ROS could not start: {exc}; see {name} --help", file=sys.stderr)
+                return 2
+            with python_logging_to_rclpy(name) as to_rclpy:
+                try:
+                    node = factory()
+                    to_rclpy.bind(node)
+                    log_start(node, interface)
+                    executor = SingleThreadedExecutor()
+                    executor.add_node(node)
+                    stop.arm()
+                    while not stop.requested:
+                        executor.spin_once(timeout_sec=0.1)
+                except TerrainMappingError as exc:
+                    get_logger(name).fatal(str(exc))
+                    return 2
+                except (KeyboardInterrupt, ExternalShutdownException):
+                    pass
+                finally:
+                    stop.arm()  # a second signal must not cut the teardown short
+                    if node is not None:
+                        close = getattr(node, "close", None)
+                        if callable(close):
+                            quietly("closing the node", close)
+                    if executor is not None:
+                        quietly("shutting the executor down", executor.shutdown)
+                    to_rclpy.release()
+                    if node is not None:
+                        quietly("destroying the node", node.destroy_node)
+        except KeyboardInterrupt:
+            pass  # a signal during rclpy.init
         finally:
-            stop.arm()  # a second signal must not cut the teardown short
-            if node is not None:
-                close = getattr(node, "close", None)
-                if callable(close):
-                    quietly("closing the node", close)
-            if executor is not None:
-                quietly("shutting the executor down", executor.shutdown)
-            if node is not None:
-                quietly("destroying the node", node.destroy_node)
             with suppress(Exception):
                 rclpy.try_shutdown()
     return 0
