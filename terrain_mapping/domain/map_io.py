@@ -47,6 +47,8 @@ def save_layers_geotiff(
         nodata=float("nan"),
         compress="deflate",
         predictor=3,
+        # one band after another: with pixel interleaving every block would be recompressed per band
+        interleave="band",
     )
     if rows >= 256 and cols >= 256:
         profile.update(tiled=True, blockxsize=256, blockysize=256)
