@@ -11,7 +11,7 @@ method; :func:`~terrain_mapping.ros.conversions.scan_stats_from_msg` and
 scan (see :mod:`scan_controller.policy`), are logged, counted by reason and answered with ``hold`` at the
 current limit. Nothing a message carries raises out of the callback.
 
-``/diagnostics`` (one status ``scan_controller: inputs``), at most once per second of steady time and at
+``/diagnostics`` (one status ``scan_controller: inputs``), once per second of the node's clock and at
 shutdown: ``inputs_received``, ``inputs_rejected``, ``rejected.<reason>``, ``scans_processed`` (stats the
 policy judged), ``commands_sent``, ``processing_ms_mean`` / ``processing_ms_max`` (the stats callback).
 """

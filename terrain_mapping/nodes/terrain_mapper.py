@@ -24,8 +24,8 @@ the ids is accepted and the scans in it counted as dropped. Anything else the ca
 with its traceback and counted as ``internal_error``, never raised. NaN/inf points are dropped and points
 outside the map ignored by the core; an empty scan is a valid scan with zero updates.
 
-``/diagnostics`` (DiagnosticArray, one status ``terrain_mapper: inputs``), at most once per second of
-steady time and at shutdown: ``inputs_received``, ``inputs_rejected``, ``rejected.<reason>``,
+``/diagnostics`` (DiagnosticArray, one status ``terrain_mapper: inputs``), once per second of its
+clock and at shutdown: ``inputs_received``, ``inputs_rejected``, ``rejected.<reason>``,
 ``scans_processed``, ``scans_skipped``, ``scans_dropped``, ``scan_id_resyncs``, ``processing_ms_mean``,
 ``processing_ms_max`` (the whole scan callback: decoding, mapping and publishing, steady clock).
 """
