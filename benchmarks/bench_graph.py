@@ -122,8 +122,8 @@ def bench_realtime(seconds: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         run = run_graph(scenario, tmp, world=world, timeout_s=seconds * 3 + 60)
     expected = round(seconds / scenario.radar.scan_period_s)
-    got = run.message_counts.get(topics.RADAR_SCAN, 0)
-    processed = run.message_counts.get(topics.MAPPER_STATS, 0)
+    got = run.message_counts.get(topics.resolve(topics.RADAR_SCAN, scenario.namespace), 0)
+    processed = run.message_counts.get(topics.resolve(topics.MAPPER_STATS, scenario.namespace), 0)
     print(f"[realtime] {seconds:.0f} s at 4 Hz: {got}/{expected} scans published, {processed} processed, "
           f"{run.scans_dropped} dropped by the mapper; achieved {got / run.wall_s:.2f} scans/s over "
           f"{run.wall_s:.1f} s wall")

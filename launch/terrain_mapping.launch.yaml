@@ -7,6 +7,12 @@
 # your own copy with radar_params:=, mapper_params:=, controller_params:=), then the values below, which
 # override the file. The radar's world (truth terrain, changes, flight) comes from the scenario file; the
 # mapper's preloaded map is terrain_source, which must be that scenario's terrain.source.
+#
+# The mode's own file (config/mode_$(var mode).yaml) comes after the mapper's: a realtime mapper queues 1
+# scan and drops what it cannot keep up with, a lockstep one queues 1000, as `terrain-mapping run` does.
+#
+# namespace:=/uav1 moves every node and topic under /uav1 (/uav1/radar/scan, ...) but /clock and
+# /diagnostics, which stay global; the parameter files apply in any namespace (their keys are /**/NODE).
 launch:
   - arg:
       name: scenario
@@ -38,8 +44,8 @@ launch:
       description: namespace of the three nodes
   - arg:
       name: points_topic
-      default: /radar/points
-      description: where the radar publishes its copy of the points for viewers
+      default: radar/points
+      description: where the radar publishes its copy of the points for viewers (relative to the namespace)
   - arg:
       name: radar_params
       default: $(find-pkg-share terrain_mapping)/config/radar_sim.yaml
@@ -61,6 +67,7 @@ launch:
       output: screen
       param:
         - from: $(var mapper_params)
+        - from: $(find-pkg-share terrain_mapping)/config/mode_$(var mode).yaml
         - {name: map.terrain_source, value: $(var terrain_source)}
         - {name: mapper.method, value: $(var method)}
         - {name: mapper.update_rule, value: $(var update_rule)}
@@ -86,4 +93,4 @@ launch:
         - {name: sim.scans, value: $(var scans)}
         - {name: sim.mode, value: $(var mode)}
       remap:
-        - {from: /radar/points, to: $(var points_topic)}
+        - {from: radar/points, to: $(var points_topic)}

@@ -17,6 +17,10 @@ Modes (DESIGN §4):
 
 Timers run on the steady clock, never on sim time: this node is the one that drives ``/clock``.
 
+Names. The topics are relative (``-r __ns:=/uav1`` moves them; shown above in the root namespace) but
+for ``/clock``: a graph has one sim time, so with several radars (aircraft) one drives it and the others
+run with ``sim.publish_clock:=false``; every scan still carries its own stamp.
+
 Every scan says which ``map`` frame it was cast in (``map_origin_*``: the origin of the model's frame),
 so a mapper built on another terrain refuses it instead of updating an unrelated map.
 
@@ -24,7 +28,7 @@ Commands are checked (:func:`~terrain_mapping.ros.conversions.azimuth_command_fr
 NaN, infinite, negative or above 90° is logged, counted and ignored, as if it had not come (a lockstep
 radar keeps waiting for a usable command); a valid limit above ``radar.max_limit_deg`` is clipped by the
 model. No callback raises on what a message carries. ``/diagnostics`` (one status ``radar_sim: inputs``),
-at most once per second of steady time and at shutdown: ``inputs_received`` (commands),
+once per second of its clock and at shutdown: ``inputs_received`` (commands),
 ``inputs_rejected``, ``rejected.<reason>``, ``commands_ignored`` (valid, but not for the scan a lockstep
 radar waits for), ``scans_published``, ``processing_ms_mean`` / ``processing_ms_max`` (making and
 publishing one scan); level ``error`` once the radar has stopped (lockstep timeout, a scan it cannot make).
@@ -90,6 +94,9 @@ class SimConfig:
         low_exclusive=True,
     )
     frame_id: str = param("map", "frame of the published points (REP-103 ENU map frame)")
+    publish_clock: bool = param(
+        True, f"publish sim time on {topics.CLOCK}; one radar per graph does (false for the others)"
+    )
 
     def __post_init__(self) -> None:
         validate(self)
@@ -139,7 +146,10 @@ class RadarSimNode(Node):
         self._points_pub = self.create_publisher(
             PointCloud2, topics.RADAR_POINTS, topics.qos_for_topic(topics.RADAR_POINTS)
         )
-        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.qos_for_topic(topics.CLOCK))
+        self._clock_pub = (
+            self.create_publisher(ClockMsg, topics.CLOCK, topics.qos_for_topic(topics.CLOCK))
+            if self.sim.publish_clock else None
+        )
         self.create_subscription(
             AzimuthCommand,
             topics.AZIMUTH_COMMAND,
@@ -198,10 +208,9 @@ class RadarSimNode(Node):
         scan = dataclasses.replace(
             self.model.scan(self.next_scan, self.limit_deg), map_origin_deg=self.map_origin_deg
         )
-        clock = ClockMsg()
         msg = radar_scan_msg(scan, frame_id=self.sim.frame_id)
-        clock.clock = msg.header.stamp
-        self._clock_pub.publish(clock)
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=msg.header.stamp))
         self._scan_pub.publish(msg)
         self._points_pub.publish(msg.points)
         self.next_scan += 1

@@ -145,13 +145,14 @@ def _ros_domain_id() -> int | None:
 RunResult = tuple[dict[str, Any] | None, int | None, "tuple[RunRecord, World] | None"]
 
 
-def _live_view(address: str | None) -> AbstractContextManager[LiveView | None]:
-    """The ``--foxglove`` server, started now, so a bad address fails before any work (exit 2)."""
+def _live_view(address: str | None, namespace: str) -> AbstractContextManager[LiveView | None]:
+    """The ``--foxglove`` server of the topics in ``namespace`` (the scenario's), started now, so a bad
+    address fails before any work (exit 2)."""
     if address is None:
         return nullcontext()
     from terrain_mapping.app.foxglove_live import LiveView
 
-    view = LiveView(address)
+    view = LiveView(address, namespace=namespace)
     print(f"Foxglove live view at {view.url} (in Foxglove: Open connection → Foxglove WebSocket)")
     return view
 
@@ -192,6 +193,7 @@ def _run(
                 message_counts=run.message_counts,
                 interrupted=run.interrupted,
                 scans_dropped=run.scans_dropped,
+                messages_lost=run.messages_lost,
                 ros_domain_id=run.domain_id,
             )
             if run.interrupted:
@@ -228,7 +230,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
     out = Path(args.out)
-    with _live_view(args.foxglove) as live:
+    with _live_view(args.foxglove, scenario.namespace) as live:
         paper, stopped_by, ran = _run(scenario, out, processes=args.processes, no_ros=False, live=live)
     if stopped_by is not None or paper is None or ran is None:
         return _exit_code_of(stopped_by)
@@ -265,7 +267,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.foxglove is not None and args.no_ros:
         raise TerrainMappingError("--foxglove serves the ROS graph's topics; --no-ros runs none (drop one)")
     scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
-    with _live_view(args.foxglove) as live:
+    with _live_view(args.foxglove, scenario.namespace) as live:
         _, stopped_by, _ = _run(
             scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros, live=live
         )
@@ -283,7 +285,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
     scenario = _apply_sets(scenario, args.set)
     out = check_output_dir(args.out)
-    with _live_view(args.foxglove) as live:
+    with _live_view(args.foxglove, scenario.namespace) as live:
         world = build_world(scenario)
         bar = ProgressBar("replayed scans", 1)
         t0 = time.monotonic()

@@ -16,6 +16,7 @@ import yaml
 from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.cli import main
 
+from . import bag_topics
 from .helpers import REPO, SMALL
 
 CLI = Path(sys.executable).with_name("terrain-mapping")
@@ -78,6 +79,9 @@ def test_run_writes_every_output_of_design_section_9(run_dir):
     assert 0 < changed <= metrics["total_updates"]
     resolved = yaml.safe_load((run_dir / "scenario.yaml").read_text())
     assert resolved == scenario.resolved()
+    info = json.loads((run_dir / "run_info.json").read_text())
+    assert info["messages_lost"] == {}  # no best-effort cloud was lost on the way to the recorder
+    assert info["message_counts"][bag_topics.RADAR_POINTS] == scenario.scans
 
 
 def test_run_without_ros_gives_the_graphs_metrics(run_dir, tmp_path):

@@ -160,7 +160,9 @@ def test_relative_and_lazy_imports_are_part_of_the_graph():
 
 
 # -- topic names ------------------------------------------------------------------------------------
-TOPIC_NAMES = tuple(topics.TOPIC_TYPES)
+# The names as the nodes write them (``radar/scan``) and as a run in the root namespace records them
+# (``/radar/scan``): neither may be retyped outside the topics module.
+TOPIC_NAMES = tuple(sorted(set(topics.TOPIC_TYPES) | set(topics.topic_types()), key=len, reverse=True))
 _TOPIC_RE = re.compile(r"(?<![\w/])(" + "|".join(re.escape(t) for t in TOPIC_NAMES) + r")(?![\w/])")
 TOPICS_MODULE = ROOT / "terrain_mapping" / "ros" / "topics.py"
 SCANNED = ("terrain_mapping", "radar_sim", "scan_controller", "benchmarks", "scripts")
@@ -204,18 +206,22 @@ def test_the_topic_scan_sees_a_literal_in_code_and_an_f_string_but_not_in_a_docs
     source = ('"""Reads /radar/scan."""\n'
               'x = "/terrain/stats"\n'
               'def f(n):\n    """Publishes /clock."""\n    return f"no /clock after {n} scans"\n'
-              'y = "/radar/scan_extra"\n')
-    assert [line for line, _ in topic_literals(source)] == [2, 5]
+              'y = "/radar/scan_extra"\n'
+              'z = "radar/scan"\n'
+              'w = "/uav1/radar/scan"\n')
+    # the relative name is caught too; a name under another namespace is resolved, not retyped
+    assert sorted(line for line, _ in topic_literals(source)) == [2, 5, 7]
 
 
 def test_the_graph_topics_are_those_of_the_design():
+    # relative names, so a namespace moves them; /clock and /diagnostics are global
     assert topics.TOPIC_TYPES == {
-        "/radar/scan": "terrain_mapping_msgs/msg/RadarScan",
-        "/radar/points": "sensor_msgs/msg/PointCloud2",
-        "/terrain/stats": "terrain_mapping_msgs/msg/MapperStats",
-        "/terrain/grid_updates": "terrain_mapping_msgs/msg/GridUpdate",
-        "/terrain/elevation": "terrain_mapping_msgs/msg/ElevationGrid",
-        "/scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
+        "radar/scan": "terrain_mapping_msgs/msg/RadarScan",
+        "radar/points": "sensor_msgs/msg/PointCloud2",
+        "terrain/stats": "terrain_mapping_msgs/msg/MapperStats",
+        "terrain/grid_updates": "terrain_mapping_msgs/msg/GridUpdate",
+        "terrain/elevation": "terrain_mapping_msgs/msg/ElevationGrid",
+        "scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
         "/clock": "rosgraph_msgs/msg/Clock",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     }

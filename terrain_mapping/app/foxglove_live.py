@@ -1,7 +1,8 @@
 """A live Foxglove view: the graph's topics served over the Foxglove WebSocket protocol (``--foxglove``).
 
 :class:`LiveView` starts a ``foxglove-sdk`` WebSocket server and advertises one channel per topic of the
-graph (:data:`~terrain_mapping.ros.topics.TOPIC_TYPES`), each with message encoding ``cdr`` and a
+graph (:data:`~terrain_mapping.ros.topics.TOPIC_TYPES`, named as resolved in the run's namespace:
+``/radar/scan``, or ``/uav1/radar/scan`` under ``/uav1``), each with message encoding ``cdr`` and a
 ``ros2msg`` schema whose text is the full definition the bags embed
 (:func:`~terrain_mapping.ros.bag_types.message_definition`). Messages are forwarded as the CDR bytes
 they arrived in, never decoded and encoded again, so Foxglove shows what the bag records.
@@ -103,6 +104,9 @@ class LiveView:
         ``HOST:PORT`` to listen on (:func:`parse_address`); port 0 picks a free port (see :attr:`port`).
     topic_types : mapping of topic → type, optional
         The topics to advertise and their ``pkg/msg/Name`` types; default: every topic of the graph.
+        Relative names are resolved against ``namespace``; the channels carry the resolved names.
+    namespace : str
+        The run's namespace (default the root ``/``).
 
     Raises
     ------
@@ -112,10 +116,19 @@ class LiveView:
     """
 
     def __init__(
-        self, address: str = DEFAULT_ADDRESS, *, topic_types: Mapping[str, str] | None = None
+        self,
+        address: str = DEFAULT_ADDRESS,
+        *,
+        topic_types: Mapping[str, str] | None = None,
+        namespace: str = topics.ROOT_NAMESPACE,
     ) -> None:
         self.host, port = parse_address(address)
-        self.topic_types = dict(topic_types or topics.TOPIC_TYPES)
+        self.namespace = namespace
+        #: The served topics by resolved name, and their types.
+        self.topic_types = topics.topic_types(namespace, topic_types)
+        self._scan, self._points, self._stats, self._command, self._elevation = topics.resolved(
+            (topics.RADAR_SCAN, topics.RADAR_POINTS, topics.MAPPER_STATS, topics.AZIMUTH_COMMAND,
+             topics.ELEVATION), namespace)
         # A context of its own: channels of the SDK's global context would reach every server and file
         # sink of the process, and two views (tests) would advertise each other's topics.
         self._context = foxglove.Context()
@@ -169,7 +182,7 @@ class LiveView:
         """Subscribe raw, on ``node``, to every topic served; each message is forwarded as it arrives.
 
         The subscriptions use the recorder's QoS, so the view gets what the bag gets (the latched map
-        included); they are destroyed with ``node``.
+        included, ``radar/points`` best effort); they are destroyed with ``node``.
         """
         for topic, msgtype in self.topic_types.items():
             self._subscriptions.append(
@@ -177,7 +190,7 @@ class LiveView:
                     topics.import_message_class(msgtype),
                     topic,
                     functools.partial(self._on_raw, topic),
-                    topics.qos_for_topic(topic, role="recorder"),
+                    topics.qos_for_topic(topic, role="recorder", namespace=self.namespace),
                     raw=True,
                 )
             )
@@ -185,7 +198,7 @@ class LiveView:
     def _on_raw(self, topic: str, data: bytes) -> None:
         try:
             self.publish(topic, data)
-            if topic == topics.ELEVATION:
+            if topic == self._elevation:
                 self.serve_map_points(data)
         except Exception as exc:  # a view that fails must not stop the run it shows (nor its recording)
             self._warn_once(topic, f"a {topic} message is not served: {exc}")
@@ -239,21 +252,21 @@ class LiveView:
 
         from terrain_mapping.ros.conversions import azimuth_command_msg, mapper_stats_msg
 
-        self.publish(topics.RADAR_SCAN, item.raw)
-        points = self._channels.get(topics.RADAR_POINTS)
+        self.publish(self._scan, item.raw)
+        points = self._channels.get(self._points)
         if points is not None and points.has_sinks():
             try:
                 cloud = deserialize_message(item.raw, RadarScan).points
             except Exception as exc:  # e.g. a scan of an older layout: the view goes on without its cloud
                 self._warn_once("cloud", f"a replayed scan's cloud is not served: {exc}")
             else:
-                self.publish(topics.RADAR_POINTS, serialize_message(cloud))
+                self.publish(self._points, serialize_message(cloud))
         header = _header(item.stamp, item.frame_id)
-        if topics.MAPPER_STATS in self._channels:
-            self.publish(topics.MAPPER_STATS, serialize_message(mapper_stats_msg(item.stats, header=header)))
-        if topics.AZIMUTH_COMMAND in self._channels:
+        if self._stats in self._channels:
+            self.publish(self._stats, serialize_message(mapper_stats_msg(item.stats, header=header)))
+        if self._command in self._channels:
             command = azimuth_command_msg(item.decision, header=header)
-            self.publish(topics.AZIMUTH_COMMAND, serialize_message(command))
+            self.publish(self._command, serialize_message(command))
 
     # -- lifetime -----------------------------------------------------------------------------------
     def close(self) -> None:

@@ -25,6 +25,16 @@ one of its node names twice, or a publisher that never says whose it is; in one 
 recorded than its radar published). :func:`free_domain_id` finds a domain no participant on this machine
 uses, for runs whose user did not choose one.
 
+Names. The graph runs in the scenario's ``namespace`` (default ``/``): its nodes (the recorder's too)
+are put there (``-r __ns:=`` for a node process), so their relative topics move with it, and the
+runner resolves every topic it watches against it (:func:`~terrain_mapping.ros.topics.resolve`).
+
+Completion. A lockstep run is over when the recorder holds one message per scan of every per-scan topic
+but the best-effort ones (``radar/points``): those are then waited for at most
+:data:`BEST_EFFORT_GRACE_S` more, and what did not come is counted in :attr:`GraphRun.messages_lost`
+(the radar publishes one cloud per scan, so what is lost is the recorded scans less the recorded clouds).
+A lost cloud can neither hang a run nor fail it.
+
 The run's record is then read back from the bag, so metrics do not depend on the layout. The bag's log
 times are the run's sim time (the radar's ``/clock``, from the scenario's ``start_time``), so it plays
 back at the pace of the flight, not of the run.
@@ -62,15 +72,18 @@ from terrain_mapping.app.closed_loop import World, build_world
 from terrain_mapping.app.recorder import BagRecorder
 from terrain_mapping.app.run_record import RunRecord, run_record_from_bag
 from terrain_mapping.app.scenario import Scenario
+from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_main import SUPERVISOR_PID_ENV, StopSignals, quietly
+from terrain_mapping.ros.topics import node_fqn, resolve
 
 if TYPE_CHECKING:
     from terrain_mapping.app.foxglove_live import LiveView
 
-__all__ = ["DomainWatch", "GraphError", "GraphRun", "domain_in_use", "free_domain_id", "run_graph"]
+__all__ = ["BEST_EFFORT_GRACE_S", "DomainWatch", "GraphError", "GraphRun", "domain_in_use", "free_domain_id",
+           "messages_lost", "run_graph"]
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +97,12 @@ class GraphError(TerrainMappingError):
 
 @dataclass
 class GraphRun:
-    """What a graph run left behind."""
+    """What a graph run left behind.
+
+    ``message_counts`` and ``messages_lost`` are keyed by the topics' names in the bag (resolved in the
+    run's namespace: ``/radar/scan``); ``messages_lost`` holds the best-effort messages the recorder
+    never got (:func:`messages_lost`).
+    """
 
     record: RunRecord
     bag_dir: Path
@@ -96,6 +114,7 @@ class GraphRun:
     stop_signal: int | None = None
     signals_received: int = 0
     domain_id: int | None = None
+    messages_lost: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
 #: The graph's own node names (the recorder's included); any other publisher on its topics is foreign.
@@ -105,6 +124,10 @@ GRAPH_NODES = frozenset({"radar_sim", "terrain_mapper", "scan_controller", RECOR
 #: How long a run in one process listens before its nodes join the domain (s): enough for another
 #: graph's publishers on this machine to be discovered and replay their history to the recorder.
 LISTEN_FIRST_S = 0.3
+
+#: How long a lockstep run waits for the last best-effort messages once the reliable ones are all in (s):
+#: they come with their scan, so a cloud still missing then was lost.
+BEST_EFFORT_GRACE_S = 1.0
 
 #: Domains a run may pick for itself: 0 stays the default domain of everything else on the machine, and
 #: up to 101 every RTPS port (7400 + 250 d + ...) stays below Linux's ephemeral range (32768 and up).
@@ -168,9 +191,14 @@ class DomainWatch:
     caught by that).
     """
 
-    def __init__(self, node: Node, *, unknown_grace_s: float = 5.0) -> None:
+    def __init__(
+        self, node: Node, *, unknown_grace_s: float = 5.0, namespace: str = topics.ROOT_NAMESPACE
+    ) -> None:
         self.node = node
         self.unknown_grace_s = unknown_grace_s
+        #: The graph's topics and node names as they are in its namespace.
+        self.topics = topics.topic_types(namespace)
+        self.own_nodes = {node_fqn(g, namespace) for g in GRAPH_NODES}
         self._unknown_since: dict[tuple[str, tuple[int, ...]], float] = {}
 
     def clash(self) -> str | None:
@@ -178,14 +206,14 @@ class DomainWatch:
         now = time.monotonic()
         unknown_now = set()
         present = set()
-        for topic in topics.TOPIC_TYPES:
+        for topic in self.topics:
             try:
                 infos = self.node.get_publishers_info_by_topic(topic)
             except Exception:  # the context is going away: nothing more to check
                 return None
             known = [i for i in infos if i.node_name != _UNKNOWN_NODE]
             names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known]
-            foreign = sorted({n for n in names if n not in {f"/{g}" for g in GRAPH_NODES}})
+            foreign = sorted({n for n in names if n not in self.own_nodes})
             twice = sorted(n for n, k in Counter(names).items() if k > 1)
             unnamed = 0
             for info in infos:
@@ -233,8 +261,26 @@ def _prepare_bag_dir(out_dir: Path) -> Path:
     return bag_dir
 
 
-def _finished(recorder: BagRecorder, scans: int) -> bool:
-    return all(recorder.counts[t] >= scans for t in topics.PER_SCAN_TOPICS)
+def _finished(counts: dict[str, int], scans: int, namespace: str, *, best_effort: bool = False) -> bool:
+    """Whether ``counts`` hold ``scans`` messages of every per-scan topic (the best-effort ones only if
+    ``best_effort``)."""
+    return all(counts.get(resolve(t, namespace), 0) >= scans for t in topics.PER_SCAN_TOPICS
+               if best_effort or t not in topics.BEST_EFFORT_TOPICS)
+
+
+def messages_lost(counts: dict[str, int], namespace: str = topics.ROOT_NAMESPACE) -> dict[str, int]:
+    """The best-effort per-scan messages a recording lacks, by topic (absolute name).
+
+    The radar publishes one with each scan and the scans are reliable, so what is lost is the recorded
+    scans less the recorded messages.
+    """
+    scans = counts.get(resolve(topics.RADAR_SCAN, namespace), 0)
+    lost = {}
+    for topic in sorted(topics.BEST_EFFORT_TOPICS & set(topics.PER_SCAN_TOPICS)):
+        name = resolve(topic, namespace)
+        if name in counts and scans > counts[name]:
+            lost[name] = scans - counts[name]
+    return lost
 
 
 def _realtime_scans(scenario: Scenario) -> int:
@@ -261,7 +307,8 @@ def run_graph(
     domain_id : int, optional
         The ROS domain of the graph (its nodes' processes too); default: ``ROS_DOMAIN_ID`` as rcl reads it.
     live : LiveView, optional
-        A Foxglove live view to forward every topic to, from the recorder's node (``--foxglove``).
+        A Foxglove live view to forward every topic to, from the recorder's node (``--foxglove``); it
+        serves the topics of the scenario's namespace.
 
     A stop signal (SIGINT, SIGTERM, SIGHUP) ends the run early with ``interrupted`` set; the record then
     holds the scans recorded before it.
@@ -273,6 +320,9 @@ def run_graph(
         did not finish within ``timeout_s``. The bag is closed first.
     """
     out_dir = Path(out_dir)
+    if live is not None and live.namespace != scenario.namespace:
+        raise GraphError(f"the live view serves namespace {live.namespace} but the run is in "
+                         f"{scenario.namespace}; make the view with namespace={scenario.namespace!r}")
     bag_dir = _prepare_bag_dir(out_dir)
     world = world or build_world(scenario)
     scans = scenario.scans if scenario.mode == "lockstep" else _realtime_scans(scenario)
@@ -284,7 +334,10 @@ def run_graph(
                      live=live)
         outcome = _run_processes(plan) if processes else _run_in_process(plan)
     wall = time.monotonic() - t0
-    record = run_record_from_bag(bag_dir, world.point_filter)
+    record = run_record_from_bag(bag_dir, world.point_filter, namespace=scenario.namespace)
+    lost = messages_lost(outcome.counts, scenario.namespace)
+    if lost:
+        log.warning("the recorder did not get every best-effort message: %s lost", lost)
     return GraphRun(
         record=record,
         bag_dir=bag_dir,
@@ -295,6 +348,7 @@ def run_graph(
         stop_signal=stop.first,
         signals_received=len(stop.received),
         domain_id=outcome.domain_id,
+        messages_lost=lost,
     )
 
 
@@ -319,6 +373,14 @@ class _Plan:
         """Scan 0's sim time, ns since the epoch: the log time of what the recorder gets before /clock."""
         return self.world.radar.stamp_ns(0)
 
+    @property
+    def namespace(self) -> str:
+        return self.scenario.namespace
+
+    def name(self, topic: str) -> str:
+        """``topic`` resolved in the run's namespace: its name in the recorder's counts and the bag."""
+        return resolve(topic, self.scenario.namespace)
+
 
 @dataclass
 class _Outcome:
@@ -342,7 +404,7 @@ class _Watch:
 
     def __init__(self, plan: _Plan, recorder: BagRecorder, *, node: Node, alive: AliveCheck) -> None:
         self.plan, self.recorder, self.alive = plan, recorder, alive
-        self.domain = DomainWatch(node)
+        self.domain = DomainWatch(node, namespace=plan.namespace)
         self._next_clash = 0.0
 
     def check(self) -> None:
@@ -372,10 +434,11 @@ def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watc
     recorder = watch.recorder
     deadline = time.monotonic() + timeout_s
     last = -1
-    while not _finished(recorder, scans):
+    stats = plan.name(topics.MAPPER_STATS)
+    while not _finished(recorder.counts, scans, plan.namespace):
         watch.check()
         executor.spin_once(timeout_sec=0.05)
-        done = recorder.counts[topics.MAPPER_STATS]
+        done = recorder.counts[stats]
         if progress is not None and done != last:
             progress(min(done, scans), scans)
             last = done
@@ -385,6 +448,13 @@ def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watc
                 f"(received {recorder.counts})"
             )
     watch.check_clash()  # a clash in the last turns would otherwise pass unnoticed
+    # The best-effort clouds come with their scans: a short wait for the last, never a condition.
+    grace = time.monotonic() + BEST_EFFORT_GRACE_S
+    while not _finished(recorder.counts, scans, plan.namespace, best_effort=True):
+        if time.monotonic() > grace:
+            break
+        watch.check()
+        executor.spin_once(timeout_sec=0.02)
 
 
 def _let_live_view_catch_up(executor: SingleThreadedExecutor, plan: _Plan, recorder: BagRecorder,
@@ -449,10 +519,11 @@ def _run_in_process(plan: _Plan) -> _Outcome:
     nodes: list[Node] = []
     recorder = None
     dropped = 0
+    ns = plan.namespace
     try:
-        rec_node = Node(RECORDER_NODE, context=context)
+        rec_node = Node(RECORDER_NODE, namespace=ns, context=context)
         nodes.append(rec_node)
-        recorder = BagRecorder(rec_node, plan.bag_dir, custom_data=plan.custom,
+        recorder = BagRecorder(rec_node, plan.bag_dir, namespace=ns, custom_data=plan.custom,
                                start_time_ns=plan.start_time_ns)
         if plan.live is not None:  # beside the recorder, so the view sees what the bag gets
             plan.live.attach(rec_node)
@@ -467,7 +538,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
             # exact in one process, and faster than discovery can name the other run's nodes.
             # The radar publishes one /clock tick with each scan, so the same holds for /clock.
             published = radar.next_scan if radar is not None else 0
-            for topic in (topics.RADAR_SCAN, topics.CLOCK):
+            for topic in (plan.name(topics.RADAR_SCAN), topics.CLOCK):
                 if rec.counts[topic] > published:
                     return watch.domain.message(
                         topic,
@@ -489,14 +560,16 @@ def _run_in_process(plan: _Plan) -> _Outcome:
             mapper=world.mapper,
             grid=world.grid,
             context=context,
-            node_config=MapNodeConfig(scan_queue_depth=1 if realtime else 1000),
+            namespace=ns,
+            node_config=MapNodeConfig(scan_queue_depth=SCAN_QUEUE_DEPTH[scenario.mode]),
         )
         nodes.append(mapper_node)
-        controller = ScanControllerNode(config=scenario.controller, context=context)
+        controller = ScanControllerNode(config=scenario.controller, context=context, namespace=ns)
         nodes.append(controller)
         radar = RadarSimNode(
             model=world.radar,
             context=context,
+            namespace=ns,
             sim_config=SimConfig(mode=scenario.mode, scans=scans, wait_for_subscribers=2),
         )
         nodes.append(radar)
@@ -510,14 +583,15 @@ def _run_in_process(plan: _Plan) -> _Outcome:
                 plan,
                 watch,
                 published=lambda: sim.next_scan,
-                answered=lambda: rec.counts[topics.MAPPER_STATS] + mapper_node.scans_dropped,
+                answered=lambda: rec.counts[plan.name(topics.MAPPER_STATS)] + mapper_node.scans_dropped,
             )
         else:
             _spin_until_done(executor, plan, watch)
         mapper_node.publish_elevation()
-        before = recorder.counts[topics.ELEVATION]
+        elevation = plan.name(topics.ELEVATION)
+        before = recorder.counts[elevation]
         deadline = time.monotonic() + 2.0
-        while recorder.counts[topics.ELEVATION] <= before and time.monotonic() < deadline:
+        while recorder.counts[elevation] <= before and time.monotonic() < deadline:
             watch.check()
             executor.spin_once(timeout_sec=0.02)
         dropped = mapper_node.scans_dropped
@@ -565,12 +639,15 @@ def _spin_realtime(
 
 # -- one process per node ---------------------------------------------------------------------------
 def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Path]:
-    """Write the resolved scenario and one ROS parameter file per node; returns node → file."""
+    """Write the resolved scenario and one ROS parameter file per node; returns node → file.
+
+    Each file is keyed by the node's fully qualified name (``/uav1/radar_sim``): a file keyed by the
+    bare name applies to that node in the root namespace only.
+    """
     pdir = out_dir / "params"
     pdir.mkdir(parents=True, exist_ok=True)
     scenario_file = out_dir / "scenario.yaml"
     scenario_file.write_text(scenario.to_yaml())
-    realtime = scenario.mode == "realtime"
 
     def prefixed(prefix: str, obj: Any) -> dict[str, Any]:
         return {f"{prefix}{k}": v for k, v in dataclasses.asdict(obj).items()}
@@ -592,7 +669,7 @@ def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Pa
                     terrain_source=str(scenario.terrain["source"]),
                     terrain_seed=int(scenario.terrain.get("seed", 0)),
                     spacing_arcsec=float(scenario.terrain.get("spacing_arcsec", 1.0)),
-                    scan_queue_depth=1 if realtime else 1000,
+                    scan_queue_depth=SCAN_QUEUE_DEPTH[scenario.mode],
                 ),
             ),
             **prefixed("mapper.", scenario.mapper),
@@ -602,7 +679,8 @@ def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Pa
     files = {}
     for node, values in params.items():
         path = pdir / f"{node}.yaml"
-        path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
+        fqn = node_fqn(node, scenario.namespace)
+        path.write_text(yaml.safe_dump({fqn: {"ros__parameters": values}}, sort_keys=False))
         files[node] = path
     return files
 
@@ -644,7 +722,8 @@ def _start_children(plan: _Plan, files: dict[str, Path], *, logs_dir: Path, logs
             return
         logs[name] = open(logs_dir / f"{name}.log", "w")  # closed by the caller's finally block
         children[name] = subprocess.Popen(
-            [sys.executable, "-m", module, "--ros-args", "--params-file", str(files[name])],
+            [sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={plan.namespace}",
+             "--params-file", str(files[name])],
             stdout=logs[name],
             stderr=subprocess.STDOUT,
             env=env,
@@ -671,10 +750,10 @@ def _run_processes(plan: _Plan) -> _Outcome:
     logs: dict[str, Any] = {}
     dropped = 0
     try:
-        rec_node = Node(RECORDER_NODE, context=context)
+        rec_node = Node(RECORDER_NODE, namespace=plan.namespace, context=context)
         nodes.append(rec_node)
         executor.add_node(rec_node)
-        recorder = BagRecorder(rec_node, plan.bag_dir, custom_data=plan.custom,
+        recorder = BagRecorder(rec_node, plan.bag_dir, namespace=plan.namespace, custom_data=plan.custom,
                                start_time_ns=plan.start_time_ns)
         if plan.live is not None:  # beside the recorder, so the view sees what the bag gets
             plan.live.attach(rec_node)
@@ -695,15 +774,16 @@ def _run_processes(plan: _Plan) -> _Outcome:
         if scenario.mode == "realtime":
             # The mapper runs in another process: the scans it never answered are counted from the
             # recording (a scan the radar published with no stats for it was dropped).
+            scan, stats = plan.name(topics.RADAR_SCAN), plan.name(topics.MAPPER_STATS)
             _spin_realtime(
                 executor,
                 plan,
                 watch,
-                published=lambda: rec.counts[topics.RADAR_SCAN],
-                answered=lambda: rec.counts[topics.MAPPER_STATS],
+                published=lambda: rec.counts[scan],
+                answered=lambda: rec.counts[stats],
                 settle_s=2.0,
             )
-            dropped = max(0, recorder.counts[topics.RADAR_SCAN] - recorder.counts[topics.MAPPER_STATS])
+            dropped = max(0, recorder.counts[scan] - recorder.counts[stats])
         else:
             _spin_until_done(executor, plan, watch)
         _let_live_view_catch_up(executor, plan, recorder)

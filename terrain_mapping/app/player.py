@@ -8,7 +8,12 @@ whose checksums show damage is refused before anything is published, unless ``sk
 Each topic is published with the QoS the bag recorded as offered (``offered_qos_profiles``, adapted as
 rosbag2's player does when several publishers were recorded: see
 :func:`~terrain_mapping.ros.bag_types.recorded_qos`), so a latched topic stays latched for late joiners;
-a bag that recorded none gets the graph's publisher profile of the topic.
+a bag that recorded none gets the graph's publisher profile of the topic. A best-effort topic
+(``radar/points`` of the project's bags) is played best effort: a reader that falls behind loses some.
+
+A bag holds absolute names, and they are played where they were recorded. The topics asked for
+(``topics``) may be the graph's names, resolved against ``namespace`` (``radar/scan`` →
+``/uav1/radar/scan``), or absolute names.
 
 Pace: the bag's log times (sim time for the project's bags) scaled by ``rate``: 1.0 plays N s of
 recording in N s of wall time, 2.0 in N/2 s. ``rate=None`` publishes as fast as the consumer keeps up,
@@ -30,7 +35,13 @@ from rclpy.qos import QoSProfile
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.ros.bag_types import iter_raw_messages, open_bag, recorded_qos
 from terrain_mapping.ros.node_main import quietly
-from terrain_mapping.ros.topics import import_message_class, qos_for_topic, qos_profile
+from terrain_mapping.ros.topics import (
+    ROOT_NAMESPACE,
+    import_message_class,
+    qos_for_topic,
+    qos_profile,
+    resolve,
+)
 
 __all__ = ["BagPlayer"]
 
@@ -47,7 +58,9 @@ class BagPlayer:
     bag : path
         rosbag2 directory or ``.mcap`` file.
     topics : iterable of str, optional
-        Only these topics (default: all in the bag).
+        Only these topics (default: all in the bag); relative names are resolved against ``namespace``.
+    namespace : str
+        The namespace of the run the bag recorded (default the root ``/``).
     rate : float or None
         Playback speed relative to the bag's log times (1.0 = real time for a sim-time bag: N s of
         flight in N s); ``None`` publishes as fast as possible.
@@ -61,6 +74,7 @@ class BagPlayer:
         bag: str | Path,
         *,
         topics: Iterable[str] | None = None,
+        namespace: str = ROOT_NAMESPACE,
         rate: float | None = 1.0,
         skip_damaged: bool = False,
     ) -> None:
@@ -69,7 +83,8 @@ class BagPlayer:
         self._node = node
         self._reader = open_bag(bag, skip_damaged=skip_damaged)
         self._topics = (
-            list(topics) if topics is not None else sorted({c.topic for c in self._reader.connections})
+            [resolve(t, namespace) for t in topics] if topics is not None
+            else sorted({c.topic for c in self._reader.connections})
         )
         missing = [t for t in self._topics if t not in {c.topic for c in self._reader.connections}]
         if missing:
@@ -83,7 +98,8 @@ class BagPlayer:
             if conn.topic in self._topics and conn.topic not in self._publishers:
                 settings = recorded_qos(conn)
                 self.qos[conn.topic] = (
-                    qos_profile(settings) if settings is not None else qos_for_topic(conn.topic)
+                    qos_profile(settings) if settings is not None
+                    else qos_for_topic(conn.topic, namespace=namespace)
                 )
                 self._publishers[conn.topic] = node.create_publisher(
                     import_message_class(conn.msgtype), conn.topic, self.qos[conn.topic]

@@ -6,7 +6,10 @@ subscriptions hand over the CDR bytes as received, and :class:`~terrain_mapping.
 it arrives. The project's message types are registered from ``msg_defs`` so the bag carries their full
 definitions (Foxglove and ``rosbags.highlevel.AnyReader`` decode them without this package). The run's
 parameters go into the metadata's ``custom_data``; each topic's offered QoS (the graph's publisher
-profile, transient local for the latched map) into its ``offered_qos_profiles``.
+profile: transient local for the latched map, best effort for ``radar/points``) into its
+``offered_qos_profiles``. Topic names are resolved against the run's namespace
+(:func:`~terrain_mapping.ros.topics.resolve`; ``/radar/scan`` in the root, ``/uav1/radar/scan`` under
+``/uav1``): the bag holds absolute names, and :attr:`BagRecorder.counts` is keyed by them.
 
 Log time is sim time, as ``ros2 bag record --use-sim-time`` keeps it: each message is logged at the
 latest ``/clock`` the recorder has received (the radar's sim clock, ns since the epoch), so a player
@@ -39,7 +42,15 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from terrain_mapping.ros.bag_types import BagWriteError, BagWriter, offered_qos, project_typestore
-from terrain_mapping.ros.topics import CLOCK, TOPIC_TYPES, import_message_class, qos_for_topic, qos_settings
+from terrain_mapping.ros.topics import (
+    CLOCK,
+    ROOT_NAMESPACE,
+    TOPIC_TYPES,
+    import_message_class,
+    qos_for_topic,
+    qos_settings,
+    topic_types,
+)
 
 __all__ = ["MAX_HELD_BEFORE_CLOCK", "BagRecorder", "LogTime"]
 
@@ -62,7 +73,9 @@ class BagRecorder:
     bag_dir : path
         The rosbag2 directory to create (must not exist): ``metadata.yaml`` + ``<name>.mcap``.
     topics : mapping of topic → type, optional
-        Defaults to every topic of DESIGN §3.
+        Defaults to every topic of DESIGN §3; relative names are resolved against ``namespace``.
+    namespace : str
+        The run's namespace (default the root ``/``).
     custom_data : mapping of str → str, optional
         Stored in ``metadata.yaml`` (e.g. the resolved run parameters as YAML).
     log_time : {"sim", "wall"}
@@ -84,6 +97,7 @@ class BagRecorder:
         bag_dir: str | Path,
         *,
         topics: Mapping[str, str] | None = None,
+        namespace: str = ROOT_NAMESPACE,
         custom_data: Mapping[str, str] | None = None,
         log_time: LogTime = "sim",
         start_time_ns: int | None = None,
@@ -92,7 +106,9 @@ class BagRecorder:
             raise ValueError(f"log_time must be 'sim' or 'wall'; got {log_time!r}")
         self._node = node
         self.bag_dir = Path(bag_dir)
-        self.topics = dict(topics or TOPIC_TYPES)
+        self.namespace = namespace
+        #: The recorded topics by resolved (absolute) name, and their types.
+        self.topics = topic_types(namespace, dict(topics or TOPIC_TYPES))
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
         self._lock = threading.Lock()
         self._closed = False
@@ -118,7 +134,8 @@ class BagRecorder:
         # publisher is discovered, and every publisher of the graph's topics offers exactly that.
         self._connections = {
             topic: self._writer.add_connection(
-                topic, msgtype, typestore=store, offered_qos_profiles=[offered_qos(qos_settings(topic))]
+                topic, msgtype, typestore=store,
+                offered_qos_profiles=[offered_qos(qos_settings(topic, namespace=namespace))],
             )
             for topic, msgtype in self.topics.items()
         }
@@ -133,7 +150,7 @@ class BagRecorder:
                     import_message_class(msgtype),
                     topic,
                     functools.partial(self._on_message, topic),
-                    qos_for_topic(topic, role="recorder"),
+                    qos_for_topic(topic, role="recorder", namespace=namespace),
                     raw=True,
                 )
             )

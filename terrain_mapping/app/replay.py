@@ -13,6 +13,9 @@ message. Bags recorded before RadarScan carried its map origin replay as they di
 
 ``on_scan`` is handed each replayed scan as a :class:`ReplayedScan` (its CDR bytes as recorded, its
 stats, the controller's decision), e.g. for the live Foxglove view.
+
+The scans are read from the topic ``radar/scan`` resolved in the scenario's namespace
+(``/radar/scan`` for a run in the root namespace, ``/uav1/radar/scan`` for one under ``/uav1``).
 """
 
 from __future__ import annotations
@@ -108,7 +111,7 @@ def replay_bag(
     Raises
     ------
     BagError
-        The bag cannot be opened or has no ``/radar/scan`` topic.
+        The bag cannot be opened or has no ``radar/scan`` topic in the scenario's namespace.
     """
     world = world or build_world(scenario)
     policy = make_policy(scenario.controller)
@@ -116,7 +119,7 @@ def replay_bag(
     origin = (world.grid.frame.lat0_deg, world.grid.frame.lon0_deg)
     sequence = ScanSequence()
     limiter = LogLimiter()
-    topic = topics.RADAR_SCAN
+    topic = topics.resolve(topics.RADAR_SCAN, scenario.namespace)
 
     def skip(reason: str, why: str) -> None:
         n = record.skip(topic, reason)
@@ -127,7 +130,9 @@ def replay_bag(
     try:
         conns = [c for c in reader.connections if c.topic == topic]
         if not conns:
-            raise BagError(f"bag {bag} has no {topic} topic")
+            present = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
+            raise BagError(f"bag {bag} has no {topic} topic (it holds {present}); is the scenario's "
+                           f"namespace {scenario.namespace} the one the bag was recorded in?")
         total = sum(c.msgcount for c in conns)
         for i, (conn, _t, raw) in enumerate(reader.messages(connections=conns), start=1):
             if progress is not None:

@@ -168,7 +168,11 @@ _RECORD_TOPICS = (topics.RADAR_SCAN, topics.MAPPER_STATS, topics.GRID_UPDATES)
 
 
 def run_record_from_bag(
-    bag: str | Path, point_filter: PointFilter, *, map_origin_deg: tuple[float, float] | None = None
+    bag: str | Path,
+    point_filter: PointFilter,
+    *,
+    map_origin_deg: tuple[float, float] | None = None,
+    namespace: str = topics.ROOT_NAMESPACE,
 ) -> RunRecord:
     """Rebuild a :class:`RunRecord` from a recorded bag.
 
@@ -181,6 +185,8 @@ def run_record_from_bag(
     map_origin_deg : (lat, lon), optional
         The run's map origin, WGS84 degrees: recorded scans cast in another map frame are left out (as
         the mapper node refuses them). Not checked when not given.
+    namespace : str
+        The run's namespace: the topics are read under it (``/uav1/radar/scan``; default the root).
 
     Scans without stats (a scan the mapper never answered or refused, e.g. at Ctrl-C) are left out; the
     observed mask counts only the scans that have stats, as the mapper saw them. Every message that
@@ -203,6 +209,7 @@ def run_record_from_bag(
     updates: dict[int, MapUpdates] = {}
     refused_updates: set[int] = set()  # scans whose GridUpdate was refused: their map changes are unknown
     n_stats_msgs = 0
+    scan_topic, stats_topic, updates_topic = wanted = topics.resolved(_RECORD_TOPICS, namespace)
 
     def skip(topic: str, reason: str, why: str) -> None:
         n = record.skip(topic, reason)
@@ -211,19 +218,19 @@ def run_record_from_bag(
 
     try:
         present = {c.topic for c in reader.connections}
-        for needed in _RECORD_TOPICS:
+        for needed in wanted:
             if needed not in present:
                 raise BagError(f"bag {bag} has no {needed} topic; it holds {', '.join(sorted(present))}")
-        conns = [c for c in reader.connections if c.topic in _RECORD_TOPICS]
+        conns = [c for c in reader.connections if c.topic in wanted]
         for conn, _t, raw in reader.messages(connections=conns):
-            n_stats_msgs += conn.topic == topics.MAPPER_STATS
+            n_stats_msgs += conn.topic == stats_topic
             try:
                 msg: Any = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:  # rosbags raises several types on bytes that do not fit the type
                 skip(conn.topic, REASON_UNDECODABLE, f"{type(exc).__name__}: {exc}")
                 continue
             try:
-                if conn.topic == topics.RADAR_SCAN:
+                if conn.topic == scan_topic:
                     # The mapper judged the frame when it mapped the scan; its stats are the evidence.
                     scan = radar_scan_from_msg(msg, expected_frame="")
                     mismatch = (
@@ -236,7 +243,7 @@ def run_record_from_bag(
                         skip(conn.topic, REASON_DUPLICATE, f"a second RadarScan of scan {scan.scan_id}")
                     else:
                         scans[scan.scan_id] = scan
-                elif conn.topic == topics.MAPPER_STATS:
+                elif conn.topic == stats_topic:
                     s = scan_stats_from_msg(msg)
                     if s.scan_id in stats:
                         skip(conn.topic, REASON_DUPLICATE, f"a second MapperStats of scan {s.scan_id}")
@@ -250,23 +257,23 @@ def run_record_from_bag(
                         updates[sid] = u
             except ConversionError as exc:
                 skip(conn.topic, reason_of(exc), str(exc))
-                if conn.topic == topics.GRID_UPDATES:
+                if conn.topic == updates_topic:
                     refused_updates.add(safe_int(getattr(msg, "scan_id", None)))
     finally:
         reader.close()
     if n_stats_msgs and not stats:
         raise BagError(
-            f"bag {bag}: none of its {n_stats_msgs} {topics.MAPPER_STATS} messages can be read "
+            f"bag {bag}: none of its {n_stats_msgs} {stats_topic} messages can be read "
             f"({', '.join(f'{k}: {v}' for k, v in sorted(record.skipped.items()))})"
         )
     for sid in sorted(stats):
         if sid not in scans:
-            skip(topics.MAPPER_STATS, REASON_NO_SCAN, f"stats of scan {sid}, whose RadarScan is not usable")
+            skip(stats_topic, REASON_NO_SCAN, f"stats of scan {sid}, whose RadarScan is not usable")
             continue
         if sid in refused_updates and sid not in updates:
             # Its stats say what it changed but the changes themselves are lost: leave the scan out rather
             # than record it as a scan that changed nothing.
-            skip(topics.MAPPER_STATS, REASON_NO_UPDATES, f"stats of scan {sid}, whose updates are not usable")
+            skip(stats_topic, REASON_NO_UPDATES, f"stats of scan {sid}, whose updates are not usable")
             continue
         scan = scans[sid]
         observed = point_filter.apply(scan.points).cells()

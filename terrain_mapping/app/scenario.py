@@ -2,7 +2,12 @@
 
 Fixed keys: ``terrain`` (source, seed, changes), ``flight``, ``radar``, ``mapper``, ``scans``, ``seed``.
 Our own keys beside them: ``name``, ``controller`` (the scan controller's thresholds), ``mode``
-(``lockstep`` | ``realtime``), ``realtime_duration_s`` and ``start_time``.
+(``lockstep`` | ``realtime``), ``realtime_duration_s``, ``start_time`` and ``namespace``.
+
+``namespace`` is the ROS namespace the graph runs in (default ``/``): ``/uav1`` puts its nodes and
+relative topics under ``/uav1`` (``/uav1/radar/scan``), as ``--ros-args -r __ns:=/uav1`` does for one
+node; ``/clock`` and ``/diagnostics`` stay global. The recorder, the replay and the run record read the
+topics under it.
 
 ``start_time`` is when the flight's sim time starts: an ISO 8601 date-time (UTC unless it says
 otherwise) or seconds since the Unix epoch; default ``2025-01-01T00:00:00Z``
@@ -33,6 +38,7 @@ from terrain_mapping.core.modes import RUN_MODES, RunMode
 from terrain_mapping.domain.config import from_mapping, read_scenario_file
 from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import parse_start_time
+from terrain_mapping.ros.topics import ROOT_NAMESPACE, check_namespace
 
 __all__ = ["Scenario", "load_scenario", "scenario_from_mapping", "DEFAULT_CONFIG_DIR"]
 
@@ -49,6 +55,7 @@ _KEYS = {
     "mode",
     "realtime_duration_s",
     "start_time",
+    "namespace",
 }
 
 
@@ -66,6 +73,7 @@ class Scenario:
     seed: int
     mode: RunMode = "lockstep"
     realtime_duration_s: float = 0.0
+    namespace: str = ROOT_NAMESPACE
 
     def resolved(self) -> dict[str, Any]:
         """The full parameter set as plain data (written next to every run's outputs)."""
@@ -80,6 +88,7 @@ class Scenario:
             "seed": self.seed,
             "mode": self.mode,
             "realtime_duration_s": self.realtime_duration_s,
+            "namespace": self.namespace,
         }
 
     @property
@@ -131,6 +140,14 @@ def _duration(data: Mapping[str, Any], where: str) -> float:
     return float(value)
 
 
+def _namespace(data: Mapping[str, Any], where: str) -> str:
+    value = data.get("namespace", ROOT_NAMESPACE)
+    try:
+        return check_namespace(value)
+    except ConfigError as exc:
+        raise ScenarioError(f"{where}: {exc}") from exc
+
+
 def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
     """Validate a scenario given as a mapping (a parsed YAML document)."""
     if not isinstance(data, Mapping):
@@ -172,6 +189,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -
             seed=seed,
             mode=cast(RunMode, mode),  # checked against RUN_MODES above
             realtime_duration_s=_duration(data, where),
+            namespace=_namespace(data, where),
         )
     except (ConfigError, TypeError) as exc:
         raise ScenarioError(f"{where}: {exc}") from exc

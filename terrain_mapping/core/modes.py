@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-__all__ = ["FUSE_ERROR_MODELS", "METHODS", "RUN_MODES", "UPDATE_RULES", "FuseErrorModel", "Method", "RunMode",
-           "UpdateRule"]
+__all__ = ["FUSE_ERROR_MODELS", "METHODS", "RUN_MODES", "SCAN_QUEUE_DEPTH", "UPDATE_RULES", "FuseErrorModel",
+           "Method", "RunMode", "UpdateRule"]
 
 #: Which method maps: the paper's GMM, or one of its Table 9 baselines.
 Method = Literal["gmm", "averaging", "kmeans"]
@@ -26,3 +26,9 @@ METHODS: tuple[Method, ...] = get_args(Method)
 UPDATE_RULES: tuple[UpdateRule, ...] = get_args(UpdateRule)
 RUN_MODES: tuple[RunMode, ...] = get_args(RunMode)
 FUSE_ERROR_MODELS: tuple[FuseErrorModel, ...] = get_args(FuseErrorModel)
+
+#: The mapper's queue of scans waiting to be processed, by run mode: a lockstep radar waits for each
+#: scan's command, so nothing piles up and nothing may be lost; a realtime mapper that falls behind drops
+#: scans (counted) rather than lag. ``terrain-mapping run`` sets it, and the launch file's mode files
+#: (``config/mode_<mode>.yaml``) do the same.
+SCAN_QUEUE_DEPTH: dict[RunMode, int] = {"lockstep": 1000, "realtime": 1}

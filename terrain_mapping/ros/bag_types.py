@@ -66,7 +66,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from terrain_mapping.domain.errors import BagError
-from terrain_mapping.ros.topics import TOPIC_TYPES, QosSettings
+from terrain_mapping.ros.topics import QosSettings, graph_type
 
 __all__ = [
     "PROJECT_MSG_PACKAGE",
@@ -803,8 +803,9 @@ def open_bag(
         Read around damaged chunks (logged) instead of refusing to read the messages; default False, or
         what an enclosing :func:`reading_around_damage` says.
     expected_types : mapping of topic → type, optional
-        The type each of these topics must carry when present; defaults to the project's
-        :data:`~terrain_mapping.ros.topics.TOPIC_TYPES`. ``{}`` accepts anything.
+        The type each of these topics (absolute names) must carry when present; defaults to the
+        project's topics in any namespace (:func:`~terrain_mapping.ros.topics.graph_type`: a
+        ``/uav1/radar/scan`` is a RadarScan). ``{}`` accepts anything.
 
     Raises
     ------
@@ -837,9 +838,8 @@ def open_bag(
             raise DamagedBagError(f"{check.describe()}; it cannot be opened ({exc})") from exc
         raise BagError(f"cannot open bag {path}: {exc}") from exc
     try:
-        expected = TOPIC_TYPES if expected_types is None else expected_types
         for conn in reader.connections:
-            want = expected.get(conn.topic)
+            want = graph_type(conn.topic) if expected_types is None else expected_types.get(conn.topic)
             if want is not None and conn.msgtype != want:
                 raise BagError(
                     f"bag {path}: topic {conn.topic} carries {conn.msgtype}, not {want}; "

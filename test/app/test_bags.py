@@ -25,10 +25,11 @@ from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import BagWriter, offered_qos, open_bag, project_typestore
 
+from .. import bag_topics
 from ..helpers import REPO, run_lockstep_graph, small_scenario_fixtures, without_runtime
 from ..ros_helpers import ros_session, spin_until
 
-PER_SCAN_TOPICS = sorted(set(topics.TOPIC_TYPES) - {topics.ELEVATION, topics.DIAGNOSTICS})
+PER_SCAN_TOPICS = sorted(set(bag_topics.TOPIC_TYPES) - {bag_topics.ELEVATION, bag_topics.DIAGNOSTICS})
 
 
 scenario, terrain = small_scenario_fixtures()
@@ -49,23 +50,23 @@ def test_the_bag_holds_every_topic_with_one_message_per_scan(scenario, recorded)
             decoded[conn.topic].append(reader.deserialize(raw, conn.msgtype))
     finally:
         reader.close()
-    assert types == topics.TOPIC_TYPES
+    assert types == bag_topics.TOPIC_TYPES
     for topic in PER_SCAN_TOPICS:
         assert counts[topic] == scenario.scans, topic
-    assert counts[topics.ELEVATION] >= 1
+    assert counts[bag_topics.ELEVATION] >= 1
     # each node reports as it starts (the recorder gets it from the publisher's history), then every second
-    reporters = {m.status[0].hardware_id for m in decoded[topics.DIAGNOSTICS]}
+    reporters = {m.status[0].hardware_id for m in decoded[bag_topics.DIAGNOSTICS]}
     assert reporters == {"radar_sim", "terrain_mapper", "scan_controller"}
     assert {t: len(v) for t, v in decoded.items()} == counts
     assert counts == recorded.message_counts
-    assert [m.scan_id for m in decoded[topics.RADAR_SCAN]] == list(range(scenario.scans))
-    assert [m.applies_from_scan for m in decoded[topics.AZIMUTH_COMMAND]] == list(
+    assert [m.scan_id for m in decoded[bag_topics.RADAR_SCAN]] == list(range(scenario.scans))
+    assert [m.applies_from_scan for m in decoded[bag_topics.AZIMUTH_COMMAND]] == list(
         range(1, scenario.scans + 1)
     )
-    clock = [m.clock.sec * 10**9 + m.clock.nanosec for m in decoded[topics.CLOCK]]
+    clock = [m.clock.sec * 10**9 + m.clock.nanosec for m in decoded[bag_topics.CLOCK]]
     start_ns = seconds_to_ns(scenario.start_time_s)
     assert clock == [start_ns + k * 250_000_000 for k in range(scenario.scans)]
-    last_map = decoded[topics.ELEVATION][-1]
+    last_map = decoded[bag_topics.ELEVATION][-1]
     assert "elevation" in last_map.layers and last_map.rows * last_map.cols > 0
 
 
@@ -79,14 +80,14 @@ def test_the_bag_opens_with_the_mcap_reader_and_its_ros2_decoder(scenario, recor
         summary = reader.get_summary()
         assert summary is not None, "the MCAP file has no summary: it was not closed"
         channels = {c.topic: c for c in summary.channels.values()}
-        assert set(channels) == set(topics.TOPIC_TYPES)
+        assert set(channels) == set(bag_topics.TOPIC_TYPES)
         for channel in channels.values():
             schema = summary.schemas[channel.schema_id]
-            assert schema.name == topics.TOPIC_TYPES[channel.topic] and schema.encoding == "ros2msg"
+            assert schema.name == bag_topics.TOPIC_TYPES[channel.topic] and schema.encoding == "ros2msg"
             assert channel.message_encoding == "cdr"
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
             counts[channel.topic] += 1
-            if channel.topic == topics.RADAR_SCAN:
+            if channel.topic == bag_topics.RADAR_SCAN:
                 scans.append((msg.scan_id, msg.look_azimuth_deg, [fld.name for fld in msg.points.fields]))
     assert dict(counts) == recorded.message_counts
     assert [s[0] for s in scans] == list(range(scenario.scans))
@@ -121,10 +122,10 @@ def test_log_times_are_the_sim_times_of_the_flight_in_the_order_received(scenari
     # the bag spans the flight's sim time, from the scenario's start: 24 scans = 5.75 s, not the run's wall
     assert times[0] == start and times[-1] == end
     # each /clock tick is logged at the time it says
-    assert [t for topic, t, _m in rows if topic == topics.CLOCK] == [start + k * period
+    assert [t for topic, t, _m in rows if topic == bag_topics.CLOCK] == [start + k * period
                                                                      for k in range(scenario.scans)]
     for topic, t, msg in rows:
-        if topic == topics.CLOCK:
+        if topic == bag_topics.CLOCK:
             assert t == _ns(msg.clock)
         elif topic in PER_SCAN_TOPICS:
             # at the tick of its scan, or of the next one when that tick overtook it on the way in
@@ -182,14 +183,14 @@ def test_playing_the_bag_into_a_mapper_node_reproduces_the_recorded_stats(record
         for node in (mapper, player_node, probe):
             executor.add_node(node)
         probe.create_subscription(
-            MapperStats, topics.MAPPER_STATS, got.append,
-            topics.qos_for_topic(topics.MAPPER_STATS, role="subscriber"),
+            MapperStats, bag_topics.MAPPER_STATS, got.append,
+            topics.qos_for_topic(bag_topics.MAPPER_STATS, role="subscriber"),
         )
-        player = BagPlayer(player_node, recorded.bag_dir, topics=[topics.RADAR_SCAN], rate=None)
+        player = BagPlayer(player_node, recorded.bag_dir, topics=[bag_topics.RADAR_SCAN], rate=None)
         try:
-            assert spin_until(executor, lambda: player.subscriber_counts()[topics.RADAR_SCAN] > 0)
-            assert spin_until(executor, lambda: mapper.count_publishers(topics.MAPPER_STATS) > 0)
-            assert spin_until(executor, lambda: probe.count_publishers(topics.MAPPER_STATS) > 0)
+            assert spin_until(executor, lambda: player.subscriber_counts()[bag_topics.RADAR_SCAN] > 0)
+            assert spin_until(executor, lambda: mapper.count_publishers(bag_topics.MAPPER_STATS) > 0)
+            assert spin_until(executor, lambda: probe.count_publishers(bag_topics.MAPPER_STATS) > 0)
             assert player.play(lambda t: executor.spin_once(timeout_sec=t)) == scenario.scans
             assert spin_until(executor, lambda: len(got) == scenario.scans, timeout_s=30)
         finally:
@@ -225,13 +226,17 @@ def test_the_metadata_says_jazzy_and_records_each_topics_offered_qos_like_rosbag
     assert meta["ros_distro"] == "jazzy" and meta["version"] == 9
     offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
                for t in meta["topics_with_message_count"]}
-    assert set(offered) == set(topics.TOPIC_TYPES)
+    assert set(offered) == set(bag_topics.TOPIC_TYPES)
+    # the publisher profiles of the QoS table: the latched map 1, the diagnostics 10, the clouds sensor data
+    depth = {bag_topics.ELEVATION: 1, bag_topics.DIAGNOSTICS: topics.DIAGNOSTICS_DEPTH,
+             bag_topics.RADAR_POINTS: topics.SENSOR_DATA_DEPTH}
     for topic, profiles in offered.items():
+        best_effort = topic == bag_topics.RADAR_POINTS
         assert profiles == [{
             "history": "keep_last",
-            "depth": 1 if topic == topics.ELEVATION else topics.HISTORY_DEPTH,
-            "reliability": "reliable",
-            "durability": "transient_local",
+            "depth": depth.get(topic, topics.HISTORY_DEPTH),
+            "reliability": "best_effort" if best_effort else "reliable",
+            "durability": "volatile" if best_effort else "transient_local",
             "deadline": INFINITE,
             "lifespan": INFINITE,
             "liveliness": "automatic",
@@ -252,18 +257,27 @@ def test_the_player_offers_the_recorded_qos_so_the_map_stays_latched_for_late_jo
     with ros_session() as (context, executor):
         node = Node("player", context=context)
         executor.add_node(node)
-        player = BagPlayer(node, recorded.bag_dir, topics=[topics.ELEVATION, topics.RADAR_SCAN], rate=None)
+        player = BagPlayer(node, recorded.bag_dir, topics=[bag_topics.ELEVATION, bag_topics.RADAR_SCAN],
+                           rate=None)
         try:
-            elevation = player.qos[topics.ELEVATION]
+            elevation = player.qos[bag_topics.ELEVATION]
             assert (elevation.depth, elevation.durability) == (1, DurabilityPolicy.TRANSIENT_LOCAL)
-            assert player.qos[topics.RADAR_SCAN].depth == topics.HISTORY_DEPTH
+            assert player.qos[bag_topics.RADAR_SCAN].depth == topics.HISTORY_DEPTH
+            # the best-effort clouds are played best effort, as recorded
+            clouds = BagPlayer(node, recorded.bag_dir, topics=[topics.RADAR_POINTS], rate=None)
+            try:
+                points = clouds.qos[bag_topics.RADAR_POINTS]
+                assert points.reliability == ReliabilityPolicy.BEST_EFFORT
+                assert points.durability == DurabilityPolicy.VOLATILE
+            finally:
+                clouds.close()
             assert player.play(lambda t: executor.spin_once(timeout_sec=t)) > 0
             # a subscriber that joins after the whole bag was played still gets the last map, and only it
             late: list[ElevationGrid] = []
             late_node = Node("late", context=context)
             executor.add_node(late_node)
-            late_node.create_subscription(ElevationGrid, topics.ELEVATION, late.append,
-                                          topics.qos_for_topic(topics.ELEVATION, role="subscriber"))
+            late_node.create_subscription(ElevationGrid, bag_topics.ELEVATION, late.append,
+                                          topics.qos_for_topic(bag_topics.ELEVATION, role="subscriber"))
             assert spin_until(executor, lambda: late, timeout_s=10), "the played map is not latched"
             spin_until(executor, lambda: len(late) > 1, timeout_s=0.3)
             assert len(late) == 1

@@ -13,8 +13,9 @@ from mcap_ros2.decoder import DecoderFactory
 
 from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.app.replay import replay_bag, scenario_from_bag
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
+
+from .. import bag_topics
 
 BAG = Path(__file__).resolve().parents[2] / "bags" / "jacksboro_small"
 
@@ -27,9 +28,9 @@ def test_the_example_bag_holds_every_topic_of_the_graph_with_one_message_per_sca
     finally:
         reader.close()
     # The bag was recorded before /diagnostics existed: it holds every other topic of the graph.
-    recorded_then = {t: ty for t, ty in topics.TOPIC_TYPES.items() if t != topics.DIAGNOSTICS}
+    recorded_then = {t: ty for t, ty in bag_topics.TOPIC_TYPES.items() if t != bag_topics.DIAGNOSTICS}
     assert set(counts) == set(recorded_then) and types == recorded_then
-    for topic in topics.PER_SCAN_TOPICS:
+    for topic in bag_topics.PER_SCAN_TOPICS:
         assert counts[topic] == 24, topic
     with open(next(BAG.glob("*.mcap")), "rb") as f:
         decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())

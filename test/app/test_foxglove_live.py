@@ -43,6 +43,7 @@ from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import message_definition
 from terrain_mapping.ros.conversions import grid_region_georef, layers_to_elevation_grid
 
+from .. import bag_topics
 from ..factories import scan_stats
 from ..helpers import REPO, SMALL, small_scenario_fixtures
 from ..robustness.cli_process import own_domain
@@ -180,14 +181,14 @@ def test_run_refuses_foxglove_without_ros(tmp_path, capsys):
 def test_every_topic_is_advertised_as_cdr_with_the_definition_the_bags_embed():
     with LiveView("127.0.0.1:0") as view, Client(view.url) as client:
         assert client.ws.subprotocol in SUBPROTOCOLS
-        channels = client.read_advertised(set(topics.TOPIC_TYPES))
-    for topic, msgtype in topics.TOPIC_TYPES.items():
+        channels = client.read_advertised(set(bag_topics.TOPIC_TYPES))
+    for topic, msgtype in bag_topics.TOPIC_TYPES.items():
         channel = channels[topic]
         assert (channel["encoding"], channel["schemaEncoding"], channel["schemaName"]) == (
             "cdr", "ros2msg", msgtype
         )
         assert channel["schema"] == message_definition(msgtype) != ""
-    assert "MSG: std_msgs/Header" in channels[topics.MAPPER_STATS]["schema"]
+    assert "MSG: std_msgs/Header" in channels[bag_topics.MAPPER_STATS]["schema"]
 
 
 def test_a_published_message_reaches_a_subscribed_client_as_its_cdr_bytes():
@@ -196,28 +197,28 @@ def test_a_published_message_reaches_a_subscribed_client_as_its_cdr_bytes():
         viewer = Node("live_view_test", context=context)
         view.attach(viewer)
         publisher = Node("stats_source", context=context)
-        qos = topics.qos_for_topic(topics.MAPPER_STATS)
-        pub = publisher.create_publisher(MapperStats, topics.MAPPER_STATS, qos)
+        qos = topics.qos_for_topic(bag_topics.MAPPER_STATS)
+        pub = publisher.create_publisher(MapperStats, bag_topics.MAPPER_STATS, qos)
         executor.add_node(viewer)
         executor.add_node(publisher)
         with Client(view.url) as client:
-            client.read_advertised({topics.MAPPER_STATS})
-            client.subscribe(topics.MAPPER_STATS)
+            client.read_advertised({bag_topics.MAPPER_STATS})
+            client.subscribe(bag_topics.MAPPER_STATS)
             # The server drops what it is given before the subscription reaches it: publish until a frame
             # arrives, within a deadline.
             deadline = time.monotonic() + 10.0
-            while not client.received.get(topics.MAPPER_STATS):
-                assert time.monotonic() < deadline, f"no {topics.MAPPER_STATS} frame within 10 s"
+            while not client.received.get(bag_topics.MAPPER_STATS):
+                assert time.monotonic() < deadline, f"no {bag_topics.MAPPER_STATS} frame within 10 s"
                 pub.publish(stats)
                 executor.spin_once(timeout_sec=0.05)
                 client.poll(0.05)
-    got = deserialize_message(client.received[topics.MAPPER_STATS][0], MapperStats)
+    got = deserialize_message(client.received[bag_topics.MAPPER_STATS][0], MapperStats)
     assert (got.scan_id, got.k_final, got.gamma_max_mean, got.method) == (7, 3, 0.875, "gmm")
 
 
 def test_a_short_graph_run_is_served_live_as_it_is_recorded(scenario, terrain, tmp_path):
     short = scenario.with_overrides(scans=6)
-    wanted = (topics.AZIMUTH_COMMAND, topics.MAPPER_STATS)
+    wanted = (bag_topics.AZIMUTH_COMMAND, bag_topics.MAPPER_STATS)
     with LiveView("127.0.0.1:0") as view, Client(view.url) as client:
         client.read_advertised(set(wanted))
         client.subscribe(*wanted)
@@ -235,7 +236,7 @@ def test_a_short_graph_run_is_served_live_as_it_is_recorded(scenario, terrain, t
             run = run_graph(short, tmp_path, world=build_world(short, terrain=terrain), timeout_s=120,
                             live=view, domain_id=own_domain())
             deadline = time.monotonic() + 10.0
-            while len(client.received.get(topics.AZIMUTH_COMMAND, [])) < run.message_counts[wanted[0]]:
+            while len(client.received.get(bag_topics.AZIMUTH_COMMAND, [])) < run.message_counts[wanted[0]]:
                 got = {t: len(v) for t, v in client.received.items()}
                 assert time.monotonic() < deadline, f"the client got {got} of {run.message_counts}"
                 time.sleep(0.05)
@@ -243,18 +244,20 @@ def test_a_short_graph_run_is_served_live_as_it_is_recorded(scenario, terrain, t
             stop.set()
             reader.join(timeout=5)
     assert view.counts == run.message_counts  # every message the bag got was handed to the view
-    commands = [deserialize_message(raw, AzimuthCommand) for raw in client.received[topics.AZIMUTH_COMMAND]]
+    received = client.received
+    commands = [deserialize_message(raw, AzimuthCommand) for raw in received[bag_topics.AZIMUTH_COMMAND]]
     assert [c.applies_from_scan for c in commands] == list(range(1, short.scans + 1))
     assert all(short.controller.min_limit_deg <= c.azimuth_limit_deg <= short.controller.max_limit_deg
                for c in commands)
-    stats = [deserialize_message(raw, MapperStats) for raw in client.received.get(topics.MAPPER_STATS, [])]
+    stats = [deserialize_message(raw, MapperStats) for raw in received.get(bag_topics.MAPPER_STATS, [])]
     assert [s.scan_id for s in stats] == [s.scan_id for s in run.record.scans][: len(stats)]
 
 
 def test_a_replayed_scan_is_served_with_its_cloud_stats_and_command():
     stats = scan_stats(4, k_final=2, gamma_max_mean=0.9, update_rule="fuse")
     decision = AzimuthDecision(applies_from_scan=5, limit_deg=2.0, rule="increase")
-    wanted = (topics.RADAR_SCAN, topics.RADAR_POINTS, topics.MAPPER_STATS, topics.AZIMUTH_COMMAND)
+    wanted = (bag_topics.RADAR_SCAN, bag_topics.RADAR_POINTS, bag_topics.MAPPER_STATS,
+              bag_topics.AZIMUTH_COMMAND)
     scan = RadarScan(scan_id=4)
     scan.points.width, scan.points.height, scan.points.point_step = 2, 1, 4
     scan.points.data = bytes(range(8))
@@ -267,13 +270,13 @@ def test_a_replayed_scan_is_served_with_its_cloud_stats_and_command():
             assert time.monotonic() < deadline, f"got only {sorted(client.received)} within 10 s"
             view.serve_replayed(ReplayedScan(raw_scan, (1, 500_000_000), "map", stats, decision))
             client.poll(0.05)
-    assert client.received[topics.RADAR_SCAN][0] == raw_scan  # as recorded
-    cloud = deserialize_message(client.received[topics.RADAR_POINTS][0], PointCloud2)
+    assert client.received[bag_topics.RADAR_SCAN][0] == raw_scan  # as recorded
+    cloud = deserialize_message(client.received[bag_topics.RADAR_POINTS][0], PointCloud2)
     assert (cloud.width, bytes(cloud.data)) == (2, bytes(range(8)))
-    got = deserialize_message(client.received[topics.MAPPER_STATS][0], MapperStats)
+    got = deserialize_message(client.received[bag_topics.MAPPER_STATS][0], MapperStats)
     assert (got.scan_id, got.k_final, got.gamma_max_mean, got.update_rule) == (4, 2, 0.9, "fuse")
     assert (got.header.stamp.sec, got.header.stamp.nanosec, got.header.frame_id) == (1, 500_000_000, "map")
-    command = deserialize_message(client.received[topics.AZIMUTH_COMMAND][0], AzimuthCommand)
+    command = deserialize_message(client.received[bag_topics.AZIMUTH_COMMAND][0], AzimuthCommand)
     assert (command.applies_from_scan, command.azimuth_limit_deg, command.rule) == (5, 2.0, "increase")
     assert serialize_message(command)  # a complete message, not a fragment
 
@@ -337,21 +340,21 @@ def msg_fields(msgtype: str) -> set[str]:
 def test_the_layout_shows_served_topics_and_fields_our_messages_have():
     layout = json.loads(LAYOUT.read_text())
     panels = layout["configById"]
-    served = set(topics.TOPIC_TYPES) | {MAP_POINTS_TOPIC}
+    served = set(bag_topics.TOPIC_TYPES) | {MAP_POINTS_TOPIC}
     three_d = [p for key, p in panels.items() if key.startswith("3D!")]
-    assert three_d and {topics.RADAR_POINTS, MAP_POINTS_TOPIC} <= set(three_d[0]["topics"]) <= served
-    assert three_d[0]["topics"][topics.RADAR_POINTS]["colorField"] in POINT_FIELDS
+    assert three_d and {bag_topics.RADAR_POINTS, MAP_POINTS_TOPIC} <= set(three_d[0]["topics"]) <= served
+    assert three_d[0]["topics"][bag_topics.RADAR_POINTS]["colorField"] in POINT_FIELDS
     assert three_d[0]["topics"][MAP_POINTS_TOPIC]["colorField"] in "xyz"
     paths = [path["value"] for key, p in panels.items() if key.startswith("Plot!") for path in p["paths"]]
     plotted = {}
     for path in paths:
-        topic = max((t for t in topics.TOPIC_TYPES if path.startswith(t + ".")), key=len)
+        topic = max((t for t in bag_topics.TOPIC_TYPES if path.startswith(t + ".")), key=len)
         plotted.setdefault(topic, set()).add(path[len(topic) + 1:])
-    assert set(plotted) == {topics.MAPPER_STATS, topics.AZIMUTH_COMMAND}
+    assert set(plotted) == {bag_topics.MAPPER_STATS, bag_topics.AZIMUTH_COMMAND}
     for topic, fields in plotted.items():
-        assert fields <= msg_fields(topics.TOPIC_TYPES[topic]), f"{topic} has no field {fields}"
-    assert {"k_final", "gamma_max_mean"} <= plotted[topics.MAPPER_STATS]
-    assert plotted[topics.AZIMUTH_COMMAND] == {"azimuth_limit_deg"}
+        assert fields <= msg_fields(bag_topics.TOPIC_TYPES[topic]), f"{topic} has no field {fields}"
+    assert {"k_final", "gamma_max_mean"} <= plotted[bag_topics.MAPPER_STATS]
+    assert plotted[bag_topics.AZIMUTH_COMMAND] == {"azimuth_limit_deg"}
     # Every panel the layout places is configured, and every configured panel is placed.
     def placed(node):
         return {node} if isinstance(node, str) else placed(node["first"]) | placed(node["second"])

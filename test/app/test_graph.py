@@ -25,9 +25,9 @@ from terrain_mapping.app import graph
 from terrain_mapping.app.closed_loop import build_world, run_closed_loop
 from terrain_mapping.app.graph import GraphError, run_graph
 from terrain_mapping.app.metrics import compute_metrics
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
 
+from .. import bag_topics
 from ..helpers import REPO, SMALL, run_lockstep_graph, small_scenario_fixtures, without_runtime
 
 CLI = Path(sys.executable).with_name("terrain-mapping")
@@ -78,7 +78,7 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
     )
     assert not run.interrupted
     # The latched map and the diagnostics go out on the wall clock: their counts depend on the layout.
-    wall_clocked = {t: run.message_counts[t] for t in (topics.ELEVATION, topics.DIAGNOSTICS)}
+    wall_clocked = {t: run.message_counts[t] for t in (bag_topics.ELEVATION, bag_topics.DIAGNOSTICS)}
     assert run.message_counts == lockstep_run.message_counts | wall_clocked
     m_proc = compute_metrics(run.record.metrics_input(terrain.preload, truth))
     m_one = compute_metrics(lockstep_run.record.metrics_input(terrain.preload, truth))
@@ -88,7 +88,7 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
             assert m_proc[key] == m_one[key], key
     assert m_one["scans"] == scenario.scans and m_one["total_updates"] > 0
     params = yaml.safe_load((tmp_path / "params" / "terrain_mapper.yaml").read_text())
-    assert params["terrain_mapper"]["ros__parameters"]["mapper.seed"] == scenario.mapper.seed
+    assert params["/terrain_mapper"]["ros__parameters"]["mapper.seed"] == scenario.mapper.seed
 
 
 def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
@@ -99,7 +99,7 @@ def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
     def bad_mapper_params(*args, **kwargs):
         files = real_params_files(*args, **kwargs)
         data = yaml.safe_load(files["terrain_mapper"].read_text())
-        data["terrain_mapper"]["ros__parameters"]["mapper.tau_gamma"] = 7.5  # allowed [0, 1]
+        data["/terrain_mapper"]["ros__parameters"]["mapper.tau_gamma"] = 7.5  # allowed [0, 1]
         files["terrain_mapper"].write_text(yaml.safe_dump(data))
         return files
 
@@ -131,10 +131,10 @@ def test_realtime_run_accounts_for_every_published_scan(scenario, terrain, tmp_p
     run = run_graph(rt, tmp_path, world=build_world(rt, terrain=terrain), timeout_s=60)
     wall = time.monotonic() - t0
     counts = run.message_counts
-    assert counts[topics.RADAR_SCAN] == 8  # 2 s at 4 Hz
+    assert counts[bag_topics.RADAR_SCAN] == 8  # 2 s at 4 Hz
     assert run.scans_dropped >= 0
-    assert counts[topics.MAPPER_STATS] + run.scans_dropped == counts[topics.RADAR_SCAN]
-    assert len(run.record.scans) == counts[topics.MAPPER_STATS] > 0
+    assert counts[bag_topics.MAPPER_STATS] + run.scans_dropped == counts[bag_topics.RADAR_SCAN]
+    assert len(run.record.scans) == counts[bag_topics.MAPPER_STATS] > 0
     assert wall >= 1.5, "a realtime run paces its scans at 4 Hz"
     stamps = [s.stamp_s for s in run.record.scans]
     assert stamps == sorted(stamps)
@@ -145,12 +145,38 @@ def test_realtime_run_with_one_process_per_node_ends_and_counts_dropped_scans(sc
     rt = scenario.with_overrides(mode="realtime", realtime_duration_s=2.0)
     run = run_graph(rt, tmp_path, processes=True, timeout_s=60)
     counts = run.message_counts
-    assert counts[topics.RADAR_SCAN] == 8
+    assert counts[bag_topics.RADAR_SCAN] == 8
     assert run.scans_dropped >= 0
-    assert counts[topics.MAPPER_STATS] + run.scans_dropped == counts[topics.RADAR_SCAN]
+    assert counts[bag_topics.MAPPER_STATS] + run.scans_dropped == counts[bag_topics.RADAR_SCAN]
     # the radar waited for the mapper process before its first scan, so scan 0 was not lost to
     # discovery (later ones may be dropped while the mapper's first scan compiles its kernels)
     assert run.record.scans[0].scan_id == 0
+
+
+class CloudLosingRadar(graph.RadarSimNode):
+    """A radar whose best-effort clouds of every third scan (0, 3, 6, ...) never reach anyone."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        publish = self._points_pub.publish
+        self._points_pub.publish = lambda msg: None if self.next_scan % 3 == 0 else publish(msg)
+
+
+def test_a_lost_best_effort_cloud_neither_hangs_nor_fails_a_lockstep_run_and_is_counted_lost(
+    scenario, terrain, tmp_path, monkeypatch
+):
+    short = scenario.with_overrides(scans=8)
+    monkeypatch.setattr(graph, "RadarSimNode", CloudLosingRadar)
+    t0 = time.monotonic()
+    run = run_graph(short, tmp_path, world=build_world(short, terrain=terrain), timeout_s=60)
+    # it ended on the reliable topics and a short wait, not on the deadline
+    assert time.monotonic() - t0 < 30
+    counts = run.message_counts
+    assert counts[bag_topics.RADAR_SCAN] == counts[bag_topics.MAPPER_STATS] == 8
+    assert counts[bag_topics.RADAR_POINTS] == 5
+    assert run.messages_lost == {bag_topics.RADAR_POINTS: 3}
+    assert [s.scan_id for s in run.record.scans] == list(range(8))
+    assert graph.messages_lost(counts) == run.messages_lost
 
 
 def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
@@ -190,7 +216,7 @@ def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
     reader = open_bag(bag)
     try:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert set(counts) == set(topics.TOPIC_TYPES)
+        assert set(counts) == set(bag_topics.TOPIC_TYPES)
         read = dict.fromkeys(counts, 0)
         for conn, _t, raw in reader.messages():
             reader.deserialize(raw, conn.msgtype)
@@ -204,7 +230,7 @@ def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
         assert mcap_reader.get_summary() is not None
         decoded = Counter(ch.topic for _s, ch, _m, _msg in mcap_reader.iter_decoded_messages())
     assert dict(decoded) == {t: n for t, n in counts.items() if n}
-    assert 0 < counts[topics.MAPPER_STATS] < 400
-    assert counts[topics.RADAR_SCAN] >= counts[topics.MAPPER_STATS]
+    assert 0 < counts[bag_topics.MAPPER_STATS] < 400
+    assert counts[bag_topics.RADAR_SCAN] >= counts[bag_topics.MAPPER_STATS]
     metrics = yaml.safe_load((out / "metrics.json").read_text())
-    assert 0 < metrics["scans"] <= counts[topics.MAPPER_STATS]
+    assert 0 < metrics["scans"] <= counts[bag_topics.MAPPER_STATS]

@@ -11,6 +11,7 @@ import yaml
 
 from terrain_mapping.app.ament_index import AmentIndexError, find_executable, package_share
 from terrain_mapping.app.launch_file import LaunchFileError, declared_args, parse_launch_args, plan_launch
+from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
 from terrain_mapping.ros import topics
 
 from ..helpers import REPO, SMALL
@@ -86,7 +87,8 @@ def test_the_colcon_install_has_every_file_the_launch_file_finds_in_the_share():
     assert share == install / "share" / PACKAGE
     plan = plan_launch(LAUNCH, environ=environ)
     files = [Path(f) for node in plan.nodes for f in pairs(ros_args(node), "--params-file")]
-    assert len(files) == len(NODES) and all(f.is_file() and f.is_relative_to(share) for f in files), files
+    # each node's own file, and the mapper's mode file
+    assert len(files) == len(NODES) + 1 and all(f.is_file() and f.is_relative_to(share) for f in files), files
 
 
 # -- the shipped file ---------------------------------------------------------------------------------
@@ -98,10 +100,12 @@ def test_the_shipped_file_starts_the_three_nodes_with_their_shipped_parameter_fi
         args = ros_args(node)
         assert node.argv()[:2] == [str(node.executable), "--ros-args"]
         assert f"__node:={node.name}" in pairs(args, "-r") and "__ns:=/" in pairs(args, "-r")
-        (params_file,) = pairs(args, "--params-file")
+        params_file, *mode_file = pairs(args, "--params-file")
         assert Path(params_file) == prefix / "share" / PACKAGE / "config" / f"{node.name}.yaml"
-        # The file's top key is the node's name: the file applies to the node as it is named here.
-        assert node.name in yaml.safe_load(Path(params_file).read_text())
+        # The file's top key is the node's name in any namespace: it applies to the node as named here.
+        assert f"/**/{node.name}" in yaml.safe_load(Path(params_file).read_text())
+        assert [Path(f).name for f in mode_file] == (["mode_lockstep.yaml"] if node.name == "terrain_mapper"
+                                                     else [])
     radar = plan.nodes[2]
     assert f"sim.scenario_file:={prefix}/share/{PACKAGE}/config/demo.yaml" in pairs(ros_args(radar), "-p")
     assert "sim.scans:=100" in pairs(ros_args(radar), "-p")
@@ -125,6 +129,19 @@ def test_launch_arguments_override_defaults_and_inline_parameters_follow_the_fil
     assert all(n.namespace == "/uav1" for n in plan.nodes)  # made absolute, as launch_ros does
     assert f"{topics.RADAR_POINTS}:=/viewer/points" in pairs(args, "-r")
     assert pairs(ros_args(controller), "-p") == []
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_mode_gives_the_mapper_the_scan_queue_a_run_of_that_mode_gives_it(mode, environ):
+    mapper, _controller, radar = plan_launch(LAUNCH, {"mode": mode}, environ=environ).nodes
+    own, mode_file = pairs(ros_args(mapper), "--params-file")
+    assert Path(own).name == "terrain_mapper.yaml" and Path(mode_file).name == f"mode_{mode}.yaml"
+    # after the mapper's own file, so the mode's queue wins over the file's default
+    args = ros_args(mapper)
+    assert args.index(own) < args.index(mode_file)
+    (section,) = yaml.safe_load(Path(mode_file).read_text()).values()
+    assert section["ros__parameters"]["map.scan_queue_depth"] == SCAN_QUEUE_DEPTH[mode]
+    assert f"sim.mode:={mode}" in pairs(ros_args(radar), "-p")
 
 
 def test_declared_arguments_list_names_defaults_and_descriptions():

@@ -202,6 +202,15 @@ def test_show_args_and_print_list_the_arguments_and_command_lines_and_start_noth
     assert [Path(line.split()[0]).name for line in lines] == ["terrain_mapper", "scan_controller",
                                                               "radar_sim"]
     assert "sim.scans:=7" in lines[2]
+    # A realtime launch gives the mapper a queue of one scan, as `terrain-mapping run` does.
+    assert cli.main(["launch", str(LAUNCH), "--print", "mode:=realtime", "namespace:=/uav1"]) == 0
+    mapper, controller, radar = capsys.readouterr().out.splitlines()
+    files = [word for word in mapper.split() if word.endswith(".yaml")]
+    assert [Path(f).name for f in files] == ["terrain_mapper.yaml", "mode_realtime.yaml"]
+    assert yaml.safe_load(Path(files[1]).read_text()) == {
+        "/**/terrain_mapper": {"ros__parameters": {"map.scan_queue_depth": 1}}}
+    assert "sim.mode:=realtime" in radar
+    assert all("__ns:=/uav1" in line for line in (mapper, controller, radar))
 
 
 def test_the_module_docstring_lists_every_subcommand():

@@ -13,6 +13,7 @@ from terrain_mapping.app.player import BagPlayer
 from terrain_mapping.cli import main
 from terrain_mapping.ros import topics
 
+from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_until
 
@@ -40,14 +41,14 @@ def _played_ticks(bag_dir, rate: float) -> tuple[list[float], list[int]]:
 
     with ros_session() as (context, executor):
         listener = Node("listener", context=context)
-        listener.create_subscription(Clock, topics.CLOCK, on_clock,
-                                     topics.qos_for_topic(topics.CLOCK, role="subscriber"))
+        listener.create_subscription(Clock, bag_topics.CLOCK, on_clock,
+                                     topics.qos_for_topic(bag_topics.CLOCK, role="subscriber"))
         player_node = Node("player", context=context)
         for node in (listener, player_node):
             executor.add_node(node)
-        player = BagPlayer(player_node, bag_dir, topics=[topics.CLOCK], rate=rate)
+        player = BagPlayer(player_node, bag_dir, topics=[bag_topics.CLOCK], rate=rate)
         try:
-            assert spin_until(executor, lambda: player.subscriber_counts()[topics.CLOCK] > 0)
+            assert spin_until(executor, lambda: player.subscriber_counts()[bag_topics.CLOCK] > 0)
             assert player.play(lambda t: executor.spin_once(timeout_sec=t)) == SCANS
             assert spin_until(executor, lambda: len(arrived) == SCANS)
         finally:
@@ -70,7 +71,7 @@ def test_the_flight_plays_in_its_own_time_divided_by_the_rate(short_bag, rate):
 def test_the_play_command_plays_at_the_rate_it_is_given(short_bag, capsys):
     bag_dir, flight_s = short_bag
     t0 = time.monotonic()
-    assert main(["play", str(bag_dir), "--rate", "8", "--topic", topics.CLOCK]) == 0
+    assert main(["play", str(bag_dir), "--rate", "8", "--topic", bag_topics.CLOCK]) == 0
     wall = time.monotonic() - t0
     assert flight_s / 8 <= wall < flight_s / 2, "not played at 8x"
     assert f"played {SCANS} messages" in capsys.readouterr().out

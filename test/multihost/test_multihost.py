@@ -25,9 +25,9 @@ from terrain_mapping.app.closed_loop import build_world, run_closed_loop
 from terrain_mapping.app.metrics import compute_metrics
 from terrain_mapping.app.run_record import run_record_from_bag
 from terrain_mapping.app.scenario import Scenario, load_scenario
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
 
+from .. import bag_topics
 from ..helpers import SMALL
 from .bed import HostBed, ensure_iptables, host_bed, unavailable, wait_for
 
@@ -136,7 +136,8 @@ def test_a_2_s_mapper_outage_in_lockstep_loses_nothing(lockstep, tmp_path):
         code, alive = run_across_hosts(bed, scenario, tmp_path, fault=cut_mapper(2.0, after_s=4.0))
     assert code == 0 and all(v is None for v in alive.values()), alive
     counts = bag_counts(tmp_path / "bag")
-    assert all(counts[t] == scenario.scans for t in topics.PER_SCAN_TOPICS), counts
+    assert all(counts[t] == scenario.scans for t in bag_topics.RELIABLE_PER_SCAN_TOPICS), counts
+    assert counts[bag_topics.RADAR_POINTS] <= scenario.scans  # best effort: a cloud may be lost
     assert without_runtime(metrics_of(tmp_path / "bag", world)) == without_runtime(expected)
 
 
@@ -147,7 +148,7 @@ def test_a_2_s_mapper_outage_in_realtime_counts_the_dropped_scans_and_kills_noth
                                        timeout_s=60.0)
     assert code == 0 and all(v is None for v in alive.values()), alive
     counts = bag_counts(tmp_path / "bag")  # readable to the last message
-    scans, stats = counts[topics.RADAR_SCAN], counts.get(topics.MAPPER_STATS, 0)
+    scans, stats = counts[bag_topics.RADAR_SCAN], counts.get(bag_topics.MAPPER_STATS, 0)
     assert scans == scenario.scans, counts  # the radar and the recorder never lost their link
     dropped = scans - stats
     assert 0 < dropped < scans, counts  # ~8 scans at 4 Hz in 2 s: counted, and the rest mapped

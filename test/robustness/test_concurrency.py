@@ -31,6 +31,7 @@ from terrain_mapping.app.graph import (
 )
 from terrain_mapping.ros import topics
 
+from .. import bag_topics
 from ..helpers import small_scenario_fixtures
 from .cli_process import CliRun, own_domain, read_whole_bag, start_cli
 
@@ -75,7 +76,7 @@ def test_a_run_joining_a_domain_in_use_stops_naming_the_clash(side_by_side):
     run, code = side_by_side["second"]
     assert _names_the_clash(run, code), run.stderr()
     named = run.stderr().rpartition("shared with another graph: ")[2]
-    assert any(f"{topic} has" in named for topic in topics.TOPIC_TYPES), named
+    assert any(f"{topic} has" in named for topic in bag_topics.TOPIC_TYPES), named
     read_whole_bag(run.bag)  # its bag is closed and readable all the same
 
 
@@ -86,8 +87,8 @@ def test_the_run_it_joined_stops_too_or_keeps_its_bag_to_itself(side_by_side):
         return
     assert code == 0, run.stderr()
     scans = 4 * FIRST_S
-    assert read[topics.RADAR_SCAN] == read[topics.CLOCK] == scans
-    assert read[topics.MAPPER_STATS] <= scans and read[topics.AZIMUTH_COMMAND] <= scans
+    assert read[bag_topics.RADAR_SCAN] == read[bag_topics.CLOCK] == scans
+    assert read[bag_topics.MAPPER_STATS] <= scans and read[bag_topics.AZIMUTH_COMMAND] <= scans
 
 
 def test_runs_left_to_choose_pick_free_domains_and_finish(side_by_side):
@@ -97,7 +98,7 @@ def test_runs_left_to_choose_pick_free_domains_and_finish(side_by_side):
         assert code == 0, run.stderr()
         info = json.loads((run.out / "run_info.json").read_text())
         assert info["ros_domain_id"] in FREE_DOMAIN_CANDIDATES
-        stats = info["message_counts"][topics.MAPPER_STATS]
+        stats = info["message_counts"][bag_topics.MAPPER_STATS]
         assert info["scans_completed"] == (24 if name == "free-b" else stats)
         assert info["scans_completed"] > 0
         domains.append(info["ros_domain_id"])
@@ -127,17 +128,17 @@ def test_the_watch_names_a_foreign_publisher_and_a_node_name_publishing_twice():
         recorder = Node(RECORDER_NODE, context=context)
         watch = DomainWatch(recorder)
         radar = Node("radar_sim", context=context)
-        radar.create_publisher(Clock, topics.CLOCK, 10)
+        radar.create_publisher(Clock, bag_topics.CLOCK, 10)
         assert watch.clash() is None
         intruder = Node("intruder", namespace="/elsewhere", context=context)
-        intruder.create_publisher(AzimuthCommand, topics.AZIMUTH_COMMAND, 10)
+        intruder.create_publisher(AzimuthCommand, bag_topics.AZIMUTH_COMMAND, 10)
         clash = watch.clash()
-        assert clash is not None and topics.AZIMUTH_COMMAND in clash and "/elsewhere/intruder" in clash
+        assert clash is not None and bag_topics.AZIMUTH_COMMAND in clash and "/elsewhere/intruder" in clash
         intruder.destroy_node()
         twin = Node("radar_sim", context=context)
-        twin.create_publisher(Clock, topics.CLOCK, 10)
+        twin.create_publisher(Clock, bag_topics.CLOCK, 10)
         clash = watch.clash()
-        assert clash is not None and f"{topics.CLOCK} has 2 publisher(s)" in clash and "twice" in clash
+        assert clash is not None and f"{bag_topics.CLOCK} has 2 publisher(s)" in clash and "twice" in clash
         for node in (twin, radar, recorder):
             node.destroy_node()
     finally:
@@ -150,12 +151,12 @@ def test_a_run_with_a_foreign_publisher_on_its_topics_stops_naming_it(scenario, 
     rclpy.init(context=context)  # the test run's domain, which run_graph uses too
     try:
         intruder = Node("joystick", context=context)
-        qos = topics.qos_for_topic(topics.AZIMUTH_COMMAND)
-        intruder.create_publisher(AzimuthCommand, topics.AZIMUTH_COMMAND, qos)
+        qos = topics.qos_for_topic(bag_topics.AZIMUTH_COMMAND)
+        intruder.create_publisher(AzimuthCommand, bag_topics.AZIMUTH_COMMAND, qos)
         world = build_world(scenario, terrain=terrain)
         with pytest.raises(GraphError, match=r"shared with another graph.*outside this graph: /joystick"):
             run_graph(scenario.with_overrides(scans=400), tmp_path, world=world, timeout_s=60)
-        assert read_whole_bag(tmp_path / "bag")[topics.MAPPER_STATS] < 400
+        assert read_whole_bag(tmp_path / "bag")[bag_topics.MAPPER_STATS] < 400
         intruder.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

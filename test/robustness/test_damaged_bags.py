@@ -19,7 +19,6 @@ from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.app.replay import replay_bag, scenario_from_bag
 from terrain_mapping.cli import main
 from terrain_mapping.domain.errors import BagError
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import (
     BagWriter,
     DamagedBagError,
@@ -29,6 +28,7 @@ from terrain_mapping.ros.bag_types import (
     reading_around_damage,
 )
 
+from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures
 from .cli_process import read_whole_bag
 
@@ -79,25 +79,25 @@ def test_every_chunk_carries_a_crc_that_the_mcap_library_verifies(recorded):
 
 
 def test_flipped_bytes_in_a_scan_are_named_and_refused_or_skipped(bag_copy, recorded, scenario, terrain):
-    chunk = _chunks_of(bag_copy, topics.RADAR_SCAN)[5]  # scan 5
+    chunk = _chunks_of(bag_copy, bag_topics.RADAR_SCAN)[5]  # scan 5
     _flip(_mcap(bag_copy), chunk.chunk_start_offset + chunk.chunk_length // 2)
 
     check = check_bag(bag_copy)
     assert not check.ok and check.skippable and len(check.damage) == 1
     text = check.describe()
     rel = (chunk.message_start_time - check.start_ns) / 1e9
-    assert topics.RADAR_SCAN in text and "CRC" in text and f"{rel:.3f} s" in text, text
+    assert bag_topics.RADAR_SCAN in text and "CRC" in text and f"{rel:.3f} s" in text, text
 
     # Reading the messages is refused before any is read, naming the topic and time ...
     reader = open_bag(bag_copy)
     try:
-        with pytest.raises(DamagedBagError, match=f"{topics.RADAR_SCAN} at {rel:.3f} s"):
+        with pytest.raises(DamagedBagError, match=f"{bag_topics.RADAR_SCAN} at {rel:.3f} s"):
             reader.messages()
     finally:
         reader.close()
     # ... or it reads around the damage: every other message, the counts saying so.
     read = read_whole_bag(bag_copy, skip_damaged=True)
-    assert read == recorded.message_counts | {topics.RADAR_SCAN: scenario.scans - 1}
+    assert read == recorded.message_counts | {bag_topics.RADAR_SCAN: scenario.scans - 1}
 
     # The replay (as `terrain-mapping replay --skip-damaged` runs it) leaves out just that scan.
     world = build_world(scenario, terrain=terrain)
@@ -107,13 +107,13 @@ def test_flipped_bytes_in_a_scan_are_named_and_refused_or_skipped(bag_copy, reco
 
 
 def test_the_replay_command_refuses_a_damaged_bag_or_replays_the_rest(bag_copy, tmp_path, capsys, caplog):
-    chunk = _chunks_of(bag_copy, topics.RADAR_SCAN)[3]
+    chunk = _chunks_of(bag_copy, bag_topics.RADAR_SCAN)[3]
     _flip(_mcap(bag_copy), chunk.chunk_start_offset + chunk.chunk_length - 40)
 
     assert main(["replay", str(bag_copy), "--out", str(tmp_path / "refused")]) == 2
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("terrain-mapping: error:")]
-    assert len(lines) == 1 and "damaged" in lines[0] and topics.RADAR_SCAN in lines[0], err
+    assert len(lines) == 1 and "damaged" in lines[0] and bag_topics.RADAR_SCAN in lines[0], err
     assert "--skip-damaged" in lines[0] and "Traceback" not in err
     assert not (tmp_path / "refused" / "metrics.json").exists()
 
@@ -121,7 +121,7 @@ def test_the_replay_command_refuses_a_damaged_bag_or_replays_the_rest(bag_copy, 
     assert main(["replay", str(bag_copy), "--out", str(out), "--skip-damaged"]) == 0
     metrics = yaml.safe_load((out / "metrics.json").read_text())
     assert metrics["scans"] == 23
-    assert "skipping a damaged part" in caplog.text and topics.RADAR_SCAN in caplog.text
+    assert "skipping a damaged part" in caplog.text and bag_topics.RADAR_SCAN in caplog.text
 
 
 def test_a_damaged_index_or_an_unclosed_bag_is_named_as_such(bag_copy, tmp_path):
@@ -149,11 +149,11 @@ def test_a_foreign_type_on_the_scan_topic_is_a_clear_error(recorded, tmp_path, c
     writer = BagWriter(bag)
     writer.open()
     conn = writer.add_connection(
-        topics.RADAR_SCAN, "sensor_msgs/msg/PointCloud2", typestore=project_typestore()
+        bag_topics.RADAR_SCAN, "sensor_msgs/msg/PointCloud2", typestore=project_typestore()
     )
     reader = open_bag(recorded.bag_dir)
     try:
-        points = [c for c in reader.connections if c.topic == topics.RADAR_POINTS]
+        points = [c for c in reader.connections if c.topic == bag_topics.RADAR_POINTS]
         for _c, t, raw in reader.messages(connections=points):
             writer.write(conn, t, raw)
     finally:
@@ -167,4 +167,4 @@ def test_a_foreign_type_on_the_scan_topic_is_a_clear_error(recorded, tmp_path, c
     config.write_text(yaml.safe_dump(scenario_from_bag(recorded.bag_dir).resolved()))
     assert main(["replay", str(bag), "--out", str(tmp_path / "o"), "--config", str(config)]) == 2
     err = capsys.readouterr().err
-    assert "Traceback" not in err and topics.RADAR_SCAN in err and "PointCloud2" in err, err
+    assert "Traceback" not in err and bag_topics.RADAR_SCAN in err and "PointCloud2" in err, err

@@ -18,8 +18,9 @@ import pytest
 from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.app.graph import GraphError, run_graph
 from terrain_mapping.cli import main
-from terrain_mapping.ros import bag_types, topics
+from terrain_mapping.ros import bag_types
 
+from .. import bag_topics
 from ..helpers import SMALL, small_scenario_fixtures
 from .cli_process import read_whole_bag, start_cli
 
@@ -106,7 +107,7 @@ def test_a_disk_that_fills_up_during_the_run_stops_it_with_a_closed_bag(tmp_path
     assert "Traceback" not in stderr
     assert "No space left on device" in stderr and "closed at its last complete message" in stderr, stderr
     read = read_whole_bag(run.bag)  # closed, and every message in it whole
-    assert 10 < read[topics.RADAR_SCAN] < 400
+    assert 10 < read[bag_topics.RADAR_SCAN] < 400
 
 
 def test_a_write_error_during_the_run_stops_it_and_closes_the_bag_at_the_last_message(

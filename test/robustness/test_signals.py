@@ -23,8 +23,7 @@ from mcap.reader import make_reader
 from rclpy.context import Context
 from rclpy.node import Node
 
-from terrain_mapping.ros import topics
-
+from .. import bag_topics
 from ..helpers import REPO
 from .cli_process import (
     SCANS_UNDER_WAY,
@@ -52,9 +51,9 @@ def _check_stopped_run(run: CliRun, signals: tuple[int, ...], code: int) -> None
     assert f"interrupted by {signal.Signals(signals[0]).name}" in stderr, stderr
     assert (run.bag / "metadata.yaml").is_file(), stderr
     read = read_whole_bag(run.bag)
-    assert set(read) == set(topics.TOPIC_TYPES)
-    assert SCANS_UNDER_WAY <= read[topics.MAPPER_STATS] < 400
-    assert read[topics.RADAR_SCAN] >= read[topics.MAPPER_STATS]
+    assert set(read) == set(bag_topics.TOPIC_TYPES)
+    assert SCANS_UNDER_WAY <= read[bag_topics.MAPPER_STATS] < 400
+    assert read[bag_topics.RADAR_SCAN] >= read[bag_topics.MAPPER_STATS]
     with open(next(run.bag.glob("*.mcap")), "rb") as f:  # the MCAP itself is finished: it has a summary
         assert make_reader(f).get_summary() is not None
     if len(signals) == 1:  # one signal: the interrupted run's report is written too
@@ -138,7 +137,7 @@ def test_a_node_executable_stops_cleanly_on_a_signal(sig, tmp_path):
 
         def spinning() -> bool:
             assert proc.poll() is None, err.read_text()
-            return probe.count_publishers(topics.AZIMUTH_COMMAND) > 0
+            return probe.count_publishers(bag_topics.AZIMUTH_COMMAND) > 0
 
         wait_for(spinning, 30, "scan_controller's publisher")
         probe.destroy_node()

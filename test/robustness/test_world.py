@@ -14,11 +14,11 @@ from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.app.replay import replay_bag
 from terrain_mapping.app.run_record import run_record_from_bag
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import radar_scan_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import REASON_MAP_ORIGIN
 
+from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
 from .probes import Probe, scan_msg
@@ -112,19 +112,19 @@ def spoil(src, dst):
                  for c in reader.connections}
         for conn, t, raw in reader.messages():
             out = conns[conn.id]
-            if conn.topic in (topics.RADAR_SCAN, topics.MAPPER_STATS, topics.GRID_UPDATES):
+            if conn.topic in (bag_topics.RADAR_SCAN, bag_topics.MAPPER_STATS, bag_topics.GRID_UPDATES):
                 msg = reader.deserialize(raw, conn.msgtype)
                 sid = int(msg.scan_id)
-                if conn.topic == topics.RADAR_SCAN and sid == 5:
+                if conn.topic == bag_topics.RADAR_SCAN and sid == 5:
                     msg.points.fields[0].count = 2
-                elif conn.topic == topics.RADAR_SCAN and sid == 7:
+                elif conn.topic == bag_topics.RADAR_SCAN and sid == 7:
                     msg.header.frame_id = ""
-                elif conn.topic == topics.MAPPER_STATS and sid == 9:
+                elif conn.topic == bag_topics.MAPPER_STATS and sid == 9:
                     writer.write(out, t, raw[:20] + b"\xff" * 5)
                     continue
-                elif conn.topic == topics.MAPPER_STATS and sid == 10:
+                elif conn.topic == bag_topics.MAPPER_STATS and sid == 10:
                     writer.write(out, t, raw)
-                elif conn.topic == topics.GRID_UPDATES and sid == 11 and len(msg.rows):
+                elif conn.topic == bag_topics.GRID_UPDATES and sid == 11 and len(msg.rows):
                     msg.rows = np.concatenate([[10**6], msg.rows[1:]]).astype(msg.rows.dtype)
                 raw = reader.typestore.serialize_cdr(msg, conn.msgtype)
             writer.write(out, t, raw)
