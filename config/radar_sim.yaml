@@ -2,14 +2,15 @@
 # `python -m terrain_mapping.app.param_files`; use with --ros-args --params-file <this file>.
 # A parameter marked [live] may also be set while the node runs (ros2 param set); the others are
 # read-only once it has started.
-radar_sim:
+/**/radar_sim:
   ros__parameters:
     sim.scenario_file: package://terrain_mapping/config/demo.yaml  # scenario YAML whose terrain: and flight: sections define the world (a path or package://...); allowed any text
     sim.mode: lockstep  # lockstep (wait for each command) or realtime (4 Hz wall clock); allowed one of lockstep, realtime
     sim.scans: 100  # scans to publish; 0 = until stopped; allowed [0, 1e+07]
-    sim.wait_for_subscribers: 1  # readers of /radar/scan to wait for before scan 0; allowed [0, 100]
+    sim.wait_for_subscribers: 1  # readers of radar/scan to wait for before scan 0; allowed [0, 100]
     sim.command_timeout_s: 30.0  # lockstep: give up when a command takes longer than this, s; allowed (0, 3600]
     sim.frame_id: map  # frame of the published points (REP-103 ENU map frame); allowed any text
+    sim.publish_clock: true  # publish sim time on /clock; one radar per graph does (false for the others); allowed true or false
     radar.preset: paper  # beam pattern preset; fills the pattern fields a config does not set; allowed one of paper, dense
     radar.n_depression: 24  # number of depression angles per scan; allowed [1, 2000]
     radar.depression_min_deg: 1.0  # shallowest depression angle, degrees; allowed [0.01, 89]

@@ -2,7 +2,7 @@
 # `python -m terrain_mapping.app.param_files`; use with --ros-args --params-file <this file>.
 # A parameter marked [live] may also be set while the node runs (ros2 param set); the others are
 # read-only once it has started.
-scan_controller:
+/**/scan_controller:
   ros__parameters:
     scan_period_s: 0.25  # time between scans, s (4 Hz); allowed (0, 10]
     scans_per_cycle: 4  # scans per scan cycle (center, left, center, right); allowed [1, 64]

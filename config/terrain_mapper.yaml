@@ -2,15 +2,15 @@
 # `python -m terrain_mapping.app.param_files`; use with --ros-args --params-file <this file>.
 # A parameter marked [live] may also be set while the node runs (ros2 param set); the others are
 # read-only once it has started.
-terrain_mapper:
+/**/terrain_mapper:
   ros__parameters:
     map.terrain_source: sample:jacksboro  # preloaded map: sample:jacksboro, synthetic:rough|moderate|smooth, or a DTED/GeoTIFF file (a path or package://...); allowed any text
     map.terrain_seed: 0  # seed of a synthetic terrain source; allowed [0, inf]
     map.spacing_arcsec: 1.0  # post spacing of the map, arc-seconds (1 = DTED Level 2); allowed (0, 60]
     map.frame_id: map  # the frame radar points must be in; allowed any text
-    map.elevation_period_s: 1.0  # publish /terrain/elevation at most once per this many seconds of sim time (scan stamps); allowed (0, 3600] [live]
+    map.elevation_period_s: 1.0  # publish terrain/elevation at most once per this many seconds of sim time (scan stamps); allowed (0, 3600] [live]
     map.scan_queue_depth: 1000  # scans queued for processing; realtime runs use 1 so a slow mapper drops scans (counted) instead of falling behind; allowed [1, 100000]
-    map.region_margin_cells: 30  # cells around the recent scans' footprint in /terrain/elevation; allowed [0, 100000] [live]
+    map.region_margin_cells: 30  # cells around the recent scans' footprint in terrain/elevation; allowed [0, 100000] [live]
     mapper.method: gmm  # mapping method; allowed one of gmm, averaging, kmeans
     mapper.update_rule: replace  # cell update rule of the gmm method; allowed one of replace, fuse [live]
     mapper.sigma_v_max: 17.0  # keep points with sigma_v below this, metres; allowed (0, inf]

@@ -162,12 +162,15 @@ def log_start(node: Node, interface: NodeInterface) -> None:
     """Say that the node runs: its topics and live parameters (info), every parameter's value (debug)."""
     live = len(interface.live_parameters())
     settable = f"; {live} parameters can be set while it runs (see --help)" if live else ""
+
+    def names(topics: Iterable[str]) -> str:  # as resolved in the node's namespace and remappings
+        return ", ".join(node.resolve_topic_name(t) for t in topics) or "nothing"
+
     node.get_logger().info(
-        f"running: subscribes {', '.join(interface.subscribes) or 'nothing'}; publishes "
-        f"{', '.join(interface.publishes) or 'nothing'}{settable}"
+        f"running: subscribes {names(interface.subscribes)}; publishes {names(interface.publishes)}{settable}"
     )
-    names = sorted(node.list_parameters([], 0).names)  # depth 0: every parameter
-    values = ", ".join(f"{p.name}={p.value!r}" for p in node.get_parameters(names))
+    declared = sorted(node.list_parameters([], 0).names)  # depth 0: every parameter
+    values = ", ".join(f"{p.name}={p.value!r}" for p in node.get_parameters(declared))
     log.debug("parameters of %s: %s", node.get_name(), values)
 
 

@@ -123,8 +123,9 @@ def test_each_node_creates_exactly_the_topics_and_services_its_help_lists(world)
         found = {name: endpoints(node) for name, node in nodes.items()}
     for name, (subscribes, publishes, services) in found.items():
         interface = MODULES[name].INTERFACE
-        assert subscribes == set(interface.subscribes), name
-        assert publishes == set(interface.publishes), name
+        # The help names topics as the code does (relative but /clock, /diagnostics); the node resolves them.
+        assert subscribes == set(topics.resolved(interface.subscribes)), name
+        assert publishes == set(topics.resolved(interface.publishes)), name
         assert services == {interface.service_name(s) for s, _type in interface.services}, name
 
 
