@@ -66,10 +66,13 @@ def test_a_mapper_refuses_the_scans_of_a_radar_flying_over_another_terrain(world
         executor.add_node(radar)
         assert spin_until(executor, lambda: mapper.health.received == 3, timeout_s=10)
         spin_for(executor, 0.2)
-        status = mapper.status()
+        # A status reports the problems new since the one before: the periodic report may have taken
+        # the refusals already, so the warning is in one of the reports or in the status now.
+        statuses = [*probe.statuses("terrain_mapper"), mapper.status()]
     assert probe.stats == [] and mapper.scans_processed == 0 and mapper.scans_skipped == 3
     assert mapper.health.rejected == {REASON_MAP_ORIGIN: 3}
-    assert status.level == "warn" and status.as_dict()["rejected.map_origin"] == "3"
+    assert "warn" in [s.level for s in statuses]
+    assert statuses[-1].as_dict()["rejected.map_origin"] == "3"
     np.testing.assert_array_equal(world.mapper.map.elevation, before)
 
 
