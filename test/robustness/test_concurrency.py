@@ -11,6 +11,7 @@ against a participant held here.
 from __future__ import annotations
 
 import json
+import signal
 
 import pytest
 import rclpy
@@ -29,6 +30,7 @@ from terrain_mapping.app.graph import (
     free_domain_id,
     run_graph,
 )
+from terrain_mapping.cli import EXIT_INTERRUPTED
 from terrain_mapping.ros import topics
 
 from .. import bag_topics
@@ -37,8 +39,10 @@ from .cli_process import CliRun, own_domain, read_whole_bag, start_cli
 
 scenario, terrain = small_scenario_fixtures()
 
-#: How long the runs that are joined last (s): 4 Hz scans, so 4 × FIRST_S scans.
-FIRST_S = 12
+#: The runs that are joined are realtime runs stopped here (Ctrl-C) once the runs joining them have
+#: ended; this long at most (s). Ending them by the clock instead made a slow start of the joining run
+#: (seconds on a loaded machine) miss them.
+JOINED_MAX_S = 90
 
 
 @pytest.fixture(scope="module")
@@ -47,19 +51,22 @@ def side_by_side(tmp_path_factory):
     shared = own_domain()
     runs: dict[str, CliRun] = {}
     try:
-        # Each second run starts once its first has scanned for a second (not at the first's bytes on
-        # disk, which the bag writes in chunks): the first then runs for seconds more, longer than a
-        # loaded machine takes to start the second, so the two truly overlap.
-        runs["first"] = start_cli(tmp, "first", "--set", "mode=realtime",
-                                  "--set", f"realtime_duration_s={FIRST_S}", domain=shared, scans=None)
-        runs["free-a"] = start_cli(tmp, "free-a", "--set", "mode=realtime",
-                                   "--set", f"realtime_duration_s={FIRST_S}", domain=None, scans=None)
+        long_run = ("--set", "mode=realtime", "--set", f"realtime_duration_s={JOINED_MAX_S}")
+        runs["first"] = start_cli(tmp, "first", *long_run, domain=shared, scans=None)
+        runs["free-a"] = start_cli(tmp, "free-a", *long_run, domain=None, scans=None)
+        # Each joining run starts once its first is scanning (not at the first's bytes on disk, which
+        # the bag writes in chunks), and the first goes on until the joining one has ended.
         runs["first"].wait_for_scans(4)
         runs["second"] = start_cli(tmp, "second", domain=shared)
         # The second free run starts while the first holds its domain, so it must pass that one over.
         runs["free-a"].wait_for_scans(4)
         runs["free-b"] = start_cli(tmp, "free-b", domain=None, scans=None)
-        yield {name: (run, run.finish(timeout_s=90)) for name, run in runs.items()}
+        codes = {name: runs[name].finish(timeout_s=90) for name in ("second", "free-b")}
+        for name in ("first", "free-a"):
+            if runs[name].proc.poll() is None:  # not stopped by the clash: stop it as a user would
+                runs[name].signal(signal.SIGINT)
+            codes[name] = runs[name].finish(timeout_s=60)
+        yield {name: (run, codes[name]) for name, run in runs.items()}
     finally:
         for run in runs.values():
             if run.proc.poll() is None:
@@ -85,9 +92,9 @@ def test_the_run_it_joined_stops_too_or_keeps_its_bag_to_itself(side_by_side):
     read = read_whole_bag(run.bag)
     if _names_the_clash(run, code):
         return
-    assert code == 0, run.stderr()
-    scans = 4 * FIRST_S
-    assert read[bag_topics.RADAR_SCAN] == read[bag_topics.CLOCK] == scans
+    assert code == EXIT_INTERRUPTED, run.stderr()
+    scans = read[bag_topics.RADAR_SCAN]
+    assert scans >= 4 and read[bag_topics.CLOCK] == scans
     assert read[bag_topics.MAPPER_STATS] <= scans and read[bag_topics.AZIMUTH_COMMAND] <= scans
 
 
@@ -95,7 +102,7 @@ def test_runs_left_to_choose_pick_free_domains_and_finish(side_by_side):
     domains = []
     for name in ("free-a", "free-b"):
         run, code = side_by_side[name]
-        assert code == 0, run.stderr()
+        assert code == (EXIT_INTERRUPTED if name == "free-a" else 0), run.stderr()
         info = json.loads((run.out / "run_info.json").read_text())
         assert info["ros_domain_id"] in FREE_DOMAIN_CANDIDATES
         stats = info["message_counts"][bag_topics.MAPPER_STATS]
