@@ -20,7 +20,8 @@ ROS_ENV := AMENT_PREFIX_PATH=$(ROOT)/$(VENV) CMAKE_PREFIX_PATH=$(ROOT)/$(VENV) \
 # pip prints a warning per package for this machine's optional local indexes; they are noise.
 PIP_FILTER := sed '/is ignored: it is neither a file nor a directory/d'
 
-MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml
+MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml \
+	$(wildcard msg_defs/compat/*/msg/*.msg msg_defs/compat/*/CMakeLists.txt msg_defs/compat/*/package.xml)
 
 .PHONY: help venv build test demo bench lint lock clean distclean
 
@@ -42,9 +43,12 @@ $(STAMPS)/venv: requirements.txt constraints.txt
 
 venv: $(STAMPS)/venv
 
-$(STAMPS)/build: $(STAMPS)/venv $(MSG_SOURCES) setup.py setup.cfg package.xml colcon_defaults.yaml
-	@echo ">> colcon build (terrain_mapping_msgs, terrain_mapping)"
-	@$(ROS_ENV) $(BIN)/colcon --log-base log build --symlink-install \
+$(STAMPS)/build: $(STAMPS)/venv $(MSG_SOURCES) setup.py setup.cfg package.xml colcon_defaults.yaml \
+		scripts/underlay_packages.py
+	@# msg_defs/compat (grid_map_msgs, tf2_msgs) steps aside where the underlay has the real packages.
+	@skip="$$($(ROS_ENV) $(BIN)/python scripts/underlay_packages.py)"; \
+		echo ">> colcon build (terrain_mapping_msgs, terrain_mapping, compat messages$${skip:+; the underlay provides: $$skip})"; \
+		$(ROS_ENV) $(BIN)/colcon --log-base log build --symlink-install $${skip:+--packages-skip $$skip} \
 		--event-handlers console_cohesion- status- --cmake-args -DBUILD_TESTING=OFF 2>&1 \
 		| sed "/doesn't contain any 'local_setup/d"
 	@$(BIN)/python scripts/link_workspace.py

@@ -16,6 +16,9 @@
   <depend>rosgraph_msgs</depend>
   <depend>diagnostic_msgs</depend>
   <depend>terrain_mapping_msgs</depend>
+  <!-- Where the environment lacks these two, msg_defs/compat builds interface-compatible copies. -->
+  <depend>grid_map_msgs</depend>
+  <depend>tf2_msgs</depend>
 
   <!-- Python libraries the code imports at run time (rosdep keys; this repository installs them from
        requirements.txt + constraints.txt, see the README). -->

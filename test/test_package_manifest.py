@@ -15,7 +15,7 @@ KEYS = {"PIL": "python3-pil", "yaml": "python3-yaml", "sklearn": "python3-sklear
         "mpl_toolkits": "python3-matplotlib"}  # mpl_toolkits ships inside matplotlib
 #: ROS packages: the import name is the package name.
 ROS = {"rclpy", "rcl_interfaces", "std_msgs", "geometry_msgs", "sensor_msgs", "rosgraph_msgs",
-       "diagnostic_msgs", "terrain_mapping_msgs"}
+       "diagnostic_msgs", "terrain_mapping_msgs", "grid_map_msgs", "tf2_msgs"}
 
 
 def rosdep_key(module: str) -> str:

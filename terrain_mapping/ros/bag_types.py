@@ -1,8 +1,8 @@
 """The project's bags: the rosbags typestore, a checksummed MCAP writer, and a reader that checks first.
 
-* **Types.** A Jazzy typestore plus ``terrain_mapping_msgs``; the definitions are read from the installed
-  ``share/terrain_mapping_msgs/msg`` (next to the colcon-built Python package) or, in a source checkout,
-  from ``msg_defs/msg``.
+* **Types.** A Jazzy typestore plus ``terrain_mapping_msgs`` and ``grid_map_msgs``; the definitions are
+  read from the installed ``share/<pkg>/msg`` (next to the importable Python package) or, in a source
+  checkout, from ``msg_defs/msg`` and ``msg_defs/compat``.
 * **Writing** (:class:`BagWriter`). rosbags' rosbag2 ``Writer`` (``metadata.yaml``, connections, type
   hashes) over our own MCAP storage, :class:`ChunkPerMessageStorage`. rosbags' MCAP storage writes every
   chunk's CRC as 0 ("none") and keeps up to 1 MiB of messages in memory, so a flipped byte replays
@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import functools
+import importlib
 import logging
 import mmap
 import os
@@ -77,6 +78,7 @@ __all__ = [
     "BagWriter",
     "ChunkPerMessageStorage",
     "INFINITE_DURATION",
+    "MSG_PACKAGES",
     "ROS_DISTRO",
     "DamagedBagError",
     "ProjectBagReader",
@@ -104,33 +106,55 @@ class BagWriteError(BagError):
     """Writing a bag failed (disk full, I/O error); the bag stays closable at its last complete message."""
 
 
-def msg_definition_dir() -> Path:
-    """The directory holding the project's ``.msg`` files."""
+#: The message packages whose ``.msg`` files the typestore adds to rosbags' Jazzy store: the package's
+#: folder in a source checkout and a file that must be there. ``grid_map_msgs`` is not in that store
+#: (``tf2_msgs`` is, and its definitions are taken from there); where the environment lacks it,
+#: ``msg_defs/compat`` builds an interface-compatible copy, so the bags embed the same text either way.
+MSG_PACKAGES: dict[str, tuple[str, str]] = {
+    PROJECT_MSG_PACKAGE: ("msg_defs/msg", "RadarScan.msg"),
+    "grid_map_msgs": ("msg_defs/compat/grid_map_msgs/msg", "GridMap.msg"),
+    "tf2_msgs": ("msg_defs/compat/tf2_msgs/msg", "TFMessage.msg"),
+}
+
+
+def msg_definition_dir(package: str = PROJECT_MSG_PACKAGE) -> Path:
+    """The directory holding ``package``'s ``.msg`` files (one of :data:`MSG_PACKAGES`).
+
+    The installed ``share/<package>/msg`` next to the importable Python package comes first (a
+    colcon-built or a ROS install's package), then the source checkout's folder.
+    """
+    source, probe = MSG_PACKAGES[package]
     candidates = []
     try:
-        import terrain_mapping_msgs  # the colcon-built package: install/<pkg>/lib/python3.11/site-packages
-
-        prefix = Path(terrain_mapping_msgs.__file__).resolve().parents[4]
-        candidates.append(prefix / "share" / PROJECT_MSG_PACKAGE / "msg")
-    except ImportError:
+        # colcon or a ROS install: <prefix>/lib/python3.X/site-packages/<package>/__init__.py
+        module = importlib.import_module(package)
+        prefix = Path(str(module.__file__)).absolute().parents[4]  # not resolved: symlink installs
+        candidates.append(prefix / "share" / package / "msg")
+    except (ImportError, TypeError, IndexError):
         pass
-    candidates.append(Path(__file__).resolve().parents[2] / "msg_defs" / "msg")
+    candidates.append(Path(__file__).resolve().parents[2] / source)
     for path in candidates:
-        if (path / "RadarScan.msg").is_file():
+        if (path / probe).is_file():
             return path
     raise BagError(
-        f"cannot find the {PROJECT_MSG_PACKAGE} .msg files (looked in {', '.join(map(str, candidates))}); "
+        f"cannot find the {package} .msg files (looked in {', '.join(map(str, candidates))}); "
         "run `make build`"
     )
 
 
 @functools.lru_cache(maxsize=1)
 def project_typestore() -> Typestore:
-    """A Jazzy typestore with every ``terrain_mapping_msgs`` message registered."""
+    """A Jazzy typestore with every ``terrain_mapping_msgs`` and ``grid_map_msgs`` message registered.
+
+    A message the Jazzy store has already (``tf2_msgs/msg/TFMessage``) keeps the store's definition.
+    """
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
-    for path in sorted(msg_definition_dir().glob("*.msg")):
-        types.update(get_types_from_msg(path.read_text(), f"{PROJECT_MSG_PACKAGE}/msg/{path.stem}"))
+    for package in MSG_PACKAGES:
+        for path in sorted(msg_definition_dir(package).glob("*.msg")):
+            name = f"{package}/msg/{path.stem}"
+            if name not in store.fielddefs:
+                types.update(get_types_from_msg(path.read_text(), name))
     store.register(types)
     return store
 
