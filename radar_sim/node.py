@@ -5,6 +5,12 @@ and ``/clock`` (sim time: scan ``k`` at ``radar.start_time_s + k × radar.scan_p
 the Unix epoch; one tick just before each scan, equal to its header stamp); subscribes
 ``/scan_controller/command``.
 
+It also places the aircraft for viewers and tf2 (:mod:`terrain_mapping.domain.frames`): ``/tf_static``
+once, before scan 0 (``earth → map``, the map origin on WGS84, and ``base_link → radar``; transient local,
+one message holding both), and with every scan ``/tf`` (``map → base_link``: the platform position and
+its REP-103 yaw along the flight's grid bearing) and ``/aircraft/fix`` (NavSatFix of the platform). All
+are stamped with the scan's sim time.
+
 Modes (DESIGN §4):
 
 * ``lockstep``: scan ``k + 1`` is published only after the command that follows scan ``k``'s stats has
@@ -42,16 +48,23 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import NavSatFix, PointCloud2
 from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
+from tf2_msgs.msg import TFMessage
 
 from radar_sim.radar import RadarConfig, RadarModel, preset_values
 from radar_sim.scenario_terrain import load_scenario_terrain
 from terrain_mapping.core.modes import RUN_MODES, RunMode
 from terrain_mapping.domain.config import field_specs, param, validate
 from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
+from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.conversions import azimuth_command_from_msg, radar_scan_msg
+from terrain_mapping.ros.conversions import (
+    azimuth_command_from_msg,
+    navsat_fix_msg,
+    radar_scan_msg,
+    tf_message,
+)
 from terrain_mapping.ros.diagnostics import (
     REASON_INTERNAL,
     InputHealth,
@@ -140,6 +153,14 @@ class RadarSimNode(Node):
             PointCloud2, topics.RADAR_POINTS, topics.qos_for_topic(topics.RADAR_POINTS)
         )
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.qos_for_topic(topics.CLOCK))
+        self._tf_pub = self.create_publisher(TFMessage, topics.TF, topics.qos_for_topic(topics.TF))
+        self._tf_static_pub = self.create_publisher(
+            TFMessage, topics.TF_STATIC, topics.qos_for_topic(topics.TF_STATIC)
+        )
+        self._fix_pub = self.create_publisher(
+            NavSatFix, topics.AIRCRAFT_FIX, topics.qos_for_topic(topics.AIRCRAFT_FIX)
+        )
+        self._static_sent = False
         self.create_subscription(
             AzimuthCommand,
             topics.AZIMUTH_COMMAND,
@@ -202,12 +223,28 @@ class RadarSimNode(Node):
         msg = radar_scan_msg(scan, frame_id=self.sim.frame_id)
         clock.clock = msg.header.stamp
         self._clock_pub.publish(clock)
+        self._publish_frames(scan.stamp_s, scan.platform_xyz, (scan.platform_lat, scan.platform_lon,
+                                                                scan.platform_alt))
         self._scan_pub.publish(msg)
         self._points_pub.publish(msg.points)
         self.next_scan += 1
         self._last_published_wall = time.monotonic()
         if self.sim.scans and self.next_scan >= self.sim.scans:
             self.done = True
+
+    def _publish_frames(
+        self, stamp_s: float, position: tuple[float, float, float], geodetic: tuple[float, float, float]
+    ) -> None:
+        """The static transforms (the first time), the aircraft's transform and its fix at ``stamp_s``."""
+        flight, map_frame = self.model.flight, self.sim.frame_id  # the points' frame is the map of the tree
+        if not self._static_sent:
+            earth = dataclasses.replace(earth_to_map(flight.frame), child=map_frame)
+            self._tf_static_pub.publish(tf_message([earth, base_to_radar()], stamp_s=stamp_s))
+            self._static_sent = True
+        aircraft = dataclasses.replace(map_to_base(position, flight.track_deg), parent=map_frame)
+        self._tf_pub.publish(tf_message([aircraft], stamp_s=stamp_s))
+        lat, lon, alt = geodetic
+        self._fix_pub.publish(navsat_fix_msg(lat, lon, alt, stamp_s=stamp_s))
 
     def _lockstep_tick(self) -> None:
         if self.done or self.failed:

@@ -218,6 +218,10 @@ def test_the_graph_topics_are_those_of_the_design():
         "/scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
         "/clock": "rosgraph_msgs/msg/Clock",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+        "/terrain/grid_map": "grid_map_msgs/msg/GridMap",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+        "/aircraft/fix": "sensor_msgs/msg/NavSatFix",
     }
 
 

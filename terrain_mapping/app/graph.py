@@ -514,10 +514,11 @@ def _run_in_process(plan: _Plan) -> _Outcome:
             )
         else:
             _spin_until_done(executor, plan, watch)
+        final_map = (topics.ELEVATION, topics.GRID_MAP)  # the final map, in both its forms
+        before = {t: recorder.counts[t] for t in final_map}
         mapper_node.publish_elevation()
-        before = recorder.counts[topics.ELEVATION]
         deadline = time.monotonic() + 2.0
-        while recorder.counts[topics.ELEVATION] <= before and time.monotonic() < deadline:
+        while any(recorder.counts[t] <= before[t] for t in final_map) and time.monotonic() < deadline:
             watch.check()
             executor.spin_once(timeout_sec=0.02)
         dropped = mapper_node.scans_dropped

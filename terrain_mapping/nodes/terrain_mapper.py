@@ -4,6 +4,10 @@ Subscribes ``/radar/scan`` (RadarScan). For every scan it publishes ``/terrain/s
 ``/terrain/grid_updates`` (GridUpdate, possibly empty), and, on change and at most once per
 ``map.elevation_period_s`` of sim time, ``/terrain/elevation`` (ElevationGrid, transient local): the
 region of the map around the flight (the cells of the recent scans plus a margin), not the whole tile.
+With each ElevationGrid goes the same region as a ``grid_map_msgs/GridMap`` on ``/terrain/grid_map``
+(transient local, frame ``map``): every layer of the map (``elevation``, ``variance``, ``update_count``,
+``last_update_scan``) on a square metric grid of the map frame, each cell the value of its nearest post
+(:mod:`terrain_mapping.domain.metric_grid`), for grid_map tools and viewers that draw GridMap natively.
 
 The elevation throttle runs on sim time, read from the scans' header stamps (the radar's clock): after
 each scan, a changed map goes out when that scan is stamped at least ``elevation_period_s`` after the
@@ -42,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from grid_map_msgs.msg import GridMap
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
 from terrain_mapping_msgs.srv import SaveMap
@@ -50,6 +55,7 @@ from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConversionError, ScenarioError, TerrainMappingError
 from terrain_mapping.domain.map_io import save_layers_geotiff
+from terrain_mapping.domain.metric_grid import metric_grid_of_region, resample_to_metric
 from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.domain.terrain_sources import load_terrain
@@ -73,6 +79,7 @@ from terrain_mapping.ros.diagnostics import (
     safe_int,
 )
 from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.grid_map_conversions import grid_map_msg
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import declare_config
 
@@ -168,6 +175,9 @@ class TerrainMapperNode(Node):
         )
         self._elev_pub = self.create_publisher(
             ElevationGrid, topics.ELEVATION, topics.qos_for_topic(topics.ELEVATION)
+        )
+        self._grid_map_pub = self.create_publisher(
+            GridMap, topics.GRID_MAP, topics.qos_for_topic(topics.GRID_MAP)
         )
         self.create_subscription(
             RadarScan,
@@ -299,9 +309,20 @@ class TerrainMapperNode(Node):
             msg.header = self._last_header
         return msg
 
+    def grid_map_message(self) -> GridMap:
+        """The region of :meth:`region` as a GridMap on the map frame's metric grid (stamp: the last scan)."""
+        rs, cs = self.region()
+        metric = metric_grid_of_region(self.grid, rs, cs)
+        msg = grid_map_msg(resample_to_metric(self.grid, self.mapper.map.layers(), metric), metric)
+        if self._last_header is not None:
+            msg.header = self._last_header
+        return msg
+
     def publish_elevation(self) -> None:
-        """Publish the current region now (also called by the graph runner at the end of a run)."""
+        """Publish the current region now, as an ElevationGrid and a GridMap (also called by the graph
+        runner at the end of a run)."""
         self._elev_pub.publish(self.elevation_msg())
+        self._grid_map_pub.publish(self.grid_map_message())
         self._dirty = False
         if self._last_header is not None:
             self._last_elevation_ns = _stamp_ns(self._last_header)

@@ -8,7 +8,8 @@ not miss a message even when matched a moment late ask for that history: the ``r
 ``loop`` links of the lockstep cycle (the controller's stats, the radar's commands), which would
 otherwise stall the loop when scan 0's stats beat discovery. A plain ``subscriber`` is volatile, so it
 matches any publisher (a real radar driver included) and never processes a message twice.
-``/terrain/elevation`` keeps one message: it is the latched map. ``/diagnostics`` (at most 1 Hz per node)
+``/terrain/elevation`` and ``/terrain/grid_map`` keep one message: they are the latched map, and
+``/tf_static`` keeps its one message of static transforms. ``/diagnostics`` (at most 1 Hz per node)
 is not per scan: a lockstep run does not wait for it, and bags recorded before it existed lack it.
 
 Bags record the publisher profile of each topic as its offered QoS (rosbag2's
@@ -31,10 +32,12 @@ if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
 __all__ = [
+    "AIRCRAFT_FIX",
     "AZIMUTH_COMMAND",
     "CLOCK",
     "DIAGNOSTICS",
     "ELEVATION",
+    "GRID_MAP",
     "GRID_UPDATES",
     "HISTORY_DEPTH",
     "LATCHED_TOPICS",
@@ -44,6 +47,8 @@ __all__ = [
     "RADAR_POINTS",
     "RADAR_SCAN",
     "SAVE_MAP_SERVICE",
+    "TF",
+    "TF_STATIC",
     "TOPIC_TYPES",
     "QosRole",
     "QosSettings",
@@ -64,6 +69,14 @@ CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
 #: The mapper's service that writes the whole map to a GeoTIFF (private to the node).
 SAVE_MAP_SERVICE = "~/save_map"
+#: The refined map around the aircraft as a grid_map_msgs/GridMap (map frame, latched like ELEVATION).
+GRID_MAP = "/terrain/grid_map"
+#: The TF tree (REP-105; see terrain_mapping.domain.frames). Absolute by ROS convention: tf2 listens on
+#: /tf and /tf_static whatever the node's namespace.
+TF = "/tf"
+TF_STATIC = "/tf_static"
+#: The aircraft's position per scan as a sensor_msgs/NavSatFix.
+AIRCRAFT_FIX = "/aircraft/fix"
 
 #: Every topic of the graph and its type, as recorded.
 TOPIC_TYPES: dict[str, str] = {
@@ -75,17 +88,22 @@ TOPIC_TYPES: dict[str, str] = {
     AZIMUTH_COMMAND: "terrain_mapping_msgs/msg/AzimuthCommand",
     CLOCK: "rosgraph_msgs/msg/Clock",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    GRID_MAP: "grid_map_msgs/msg/GridMap",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
+    AIRCRAFT_FIX: "sensor_msgs/msg/NavSatFix",
 }
 
 #: Topics with one message per scan in lockstep; a lockstep run is over when the recorder holds all of
 #: them. (Waiting for the stats and commands alone could close the bag while the last scan's
 #: /radar/points, a bigger message on another writer, is still in flight.)
 PER_SCAN_TOPICS: tuple[str, ...] = (
-    RADAR_SCAN, RADAR_POINTS, CLOCK, MAPPER_STATS, GRID_UPDATES, AZIMUTH_COMMAND
+    RADAR_SCAN, RADAR_POINTS, CLOCK, MAPPER_STATS, GRID_UPDATES, AZIMUTH_COMMAND, TF, AIRCRAFT_FIX
 )
 
-#: The latched map: one message of history, delivered to late joiners.
-LATCHED_TOPICS = frozenset({ELEVATION})
+#: Latched: one message of history, delivered to late joiners (the map in both forms, and the static
+#: transforms, all of them in one message as tf2's static broadcaster keeps them).
+LATCHED_TOPICS = frozenset({ELEVATION, GRID_MAP, TF_STATIC})
 #: History a publisher keeps for late joiners: 25 s of scans at 4 Hz, far more than discovery takes
 #: (~2.5 s at worst here), and small enough that the history costs each node only a few MB.
 HISTORY_DEPTH = 100

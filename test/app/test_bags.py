@@ -20,15 +20,18 @@ from terrain_mapping.app.player import BagPlayer
 from terrain_mapping.app.replay import replay_bag, scenario_from_bag
 from terrain_mapping.core.scan_stats import STATS_FIELDS
 from terrain_mapping.domain.errors import BagError
+from terrain_mapping.domain.frames import ecef_of_geodetic
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import BagWriter, offered_qos, open_bag, project_typestore
+from terrain_mapping.ros.conversions import elevation_grid_to_layers, stamp_seconds, transforms_from_msg
+from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 
 from ..helpers import REPO, run_lockstep_graph, small_scenario_fixtures, without_runtime
 from ..ros_helpers import ros_session, spin_until
 
-PER_SCAN_TOPICS = sorted(set(topics.TOPIC_TYPES) - {topics.ELEVATION, topics.DIAGNOSTICS})
+PER_SCAN_TOPICS = sorted(topics.PER_SCAN_TOPICS)
 
 
 scenario, terrain = small_scenario_fixtures()
@@ -52,7 +55,8 @@ def test_the_bag_holds_every_topic_with_one_message_per_scan(scenario, recorded)
     assert types == topics.TOPIC_TYPES
     for topic in PER_SCAN_TOPICS:
         assert counts[topic] == scenario.scans, topic
-    assert counts[topics.ELEVATION] >= 1
+    assert counts[topics.ELEVATION] >= 1 and counts[topics.GRID_MAP] == counts[topics.ELEVATION]
+    assert counts[topics.TF_STATIC] == 1
     # each node reports as it starts (the recorder gets it from the publisher's history), then every second
     reporters = {m.status[0].hardware_id for m in decoded[topics.DIAGNOSTICS]}
     assert reporters == {"radar_sim", "terrain_mapper", "scan_controller"}
@@ -95,6 +99,68 @@ def test_the_bag_opens_with_the_mcap_reader_and_its_ros2_decoder(scenario, recor
     assert _by_topic(summary, summary.statistics.channel_message_counts) == dict(counts)
 
 
+def _decoded_by_topic(bag_dir) -> dict[str, list]:
+    """Every message of the bag as mcap_ros2 decodes it (from the schemas the bag embeds), by topic."""
+    out: dict[str, list] = {}
+    with open(next(bag_dir.glob("*.mcap")), "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _s, channel, _m, msg in reader.iter_decoded_messages():
+            out.setdefault(channel.topic, []).append(msg)
+    return out
+
+
+def test_mcap_ros2_reads_the_grid_map_as_the_elevation_grid_placed_on_the_map_frame(recorded, terrain):
+    decoded = _decoded_by_topic(recorded.bag_dir)
+    layers, geometry, frame = grid_map_to_layers(decoded[topics.GRID_MAP][-1])
+    assert frame == "map" and list(layers) == ["elevation", "variance", "update_count", "last_update_scan"]
+    assert layers["update_count"].max() >= 1  # the refined map, not the preload
+    # each cell holds the value of its nearest post in the ElevationGrid published with it
+    posts, georef = elevation_grid_to_layers(decoded[topics.ELEVATION][-1])
+    x, y = geometry.cell_centres()
+    r, c, inside = terrain.grid.cells_of_xy(x.ravel(), y.ravel())
+    r, c = r - georef.row_offset, c - georef.col_offset
+    rows, cols = posts["elevation"].shape
+    in_region = inside & (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+    assert in_region.mean() > 0.8
+    for name in layers:
+        got, want = layers[name].ravel()[in_region], posts[name][r[in_region], c[in_region]]
+        same = (got == want) | (np.isnan(got) & np.isnan(want))
+        assert same.mean() > 0.999, name  # a cell on the very edge between two posts may take the other
+
+
+def test_the_tf_tree_and_the_fix_place_the_aircraft_where_its_scans_say_it_is(scenario, recorded, terrain):
+    decoded = _decoded_by_topic(recorded.bag_dir)
+    (static,) = decoded[topics.TF_STATIC]
+    tree = {tf.child: tf for tf, _stamp in transforms_from_msg(static)}
+    assert {c: tf.parent for c, tf in tree.items()} == {"map": "earth", "radar": "base_link"}
+    frame = terrain.grid.frame
+    np.testing.assert_allclose(tree["map"].translation, ecef_of_geodetic(frame.lat0_deg, frame.lon0_deg),
+                               atol=1e-6)
+    scans = decoded[topics.RADAR_SCAN]
+    moves = decoded[topics.TF]
+    assert len(moves) == len(scans) == len(decoded[topics.AIRCRAFT_FIX]) == scenario.scans
+    positions = []
+    for scan, move, fix in zip(scans, moves, decoded[topics.AIRCRAFT_FIX], strict=True):
+        ((aircraft, stamp),) = transforms_from_msg(move)
+        assert (aircraft.parent, aircraft.child) == ("map", "base_link")
+        assert stamp == stamp_seconds(scan.header) == stamp_seconds(fix.header)
+        p = scan.platform_position
+        assert aircraft.translation == (p.x, p.y, p.z)
+        positions.append(aircraft)
+        assert (fix.latitude, fix.longitude, fix.altitude) == (
+            scan.platform_latitude_deg, scan.platform_longitude_deg, scan.platform_altitude_m)
+        # earth ← map ← base_link puts the aircraft where its fix is, up to the map's flat-earth height
+        # (the tangent plane rises d²/2R above the ellipsoid d metres from the origin)
+        via_tf = tree["map"].apply(aircraft.translation)
+        d2 = p.x**2 + p.y**2
+        assert np.linalg.norm(via_tf - ecef_of_geodetic(fix.latitude, fix.longitude, fix.altitude)) < (
+            d2 / (2 * 6.37e6) + 1.0)
+    # the nose points along the flight: base_link x is the direction of travel between scans
+    travel = np.subtract(positions[-1].translation, positions[0].translation)
+    nose = positions[0].matrix()[:, 0]
+    np.testing.assert_allclose(nose, travel / np.linalg.norm(travel), atol=1e-6)
+
+
 def _by_topic(summary, per_channel: dict[int, int]) -> dict[str, int]:
     return {summary.channels[cid].topic: n for cid, n in per_channel.items()}
 
@@ -128,7 +194,8 @@ def test_log_times_are_the_sim_times_of_the_flight_in_the_order_received(scenari
             assert t == _ns(msg.clock)
         elif topic in PER_SCAN_TOPICS:
             # at the tick of its scan, or of the next one when that tick overtook it on the way in
-            assert t - _ns(msg.header.stamp) in (0, period), (topic, t, msg.header.stamp)
+            header = msg.transforms[0].header if topic == topics.TF else msg.header
+            assert t - _ns(header.stamp) in (0, period), (topic, t, header.stamp)
     meta = yaml.safe_load((recorded.bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["starting_time"]["nanoseconds_since_epoch"] == start
     assert meta["duration"]["nanoseconds"] == end - start
@@ -229,7 +296,7 @@ def test_the_metadata_says_jazzy_and_records_each_topics_offered_qos_like_rosbag
     for topic, profiles in offered.items():
         assert profiles == [{
             "history": "keep_last",
-            "depth": 1 if topic == topics.ELEVATION else topics.HISTORY_DEPTH,
+            "depth": 1 if topic in topics.LATCHED_TOPICS else topics.HISTORY_DEPTH,
             "reliability": "reliable",
             "durability": "transient_local",
             "deadline": INFINITE,

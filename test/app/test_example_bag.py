@@ -1,6 +1,7 @@
 """The committed example bag still opens, holds the graph's topics, and replays deterministically.
 
-It predates /diagnostics and RadarScan's map origin: it replays with the origin unknown (accepted).
+It predates /diagnostics, the GridMap, the TF tree and the fix, and RadarScan's map origin: it replays
+with the origin unknown (accepted).
 """
 
 from __future__ import annotations
@@ -26,10 +27,11 @@ def test_the_example_bag_holds_every_topic_of_the_graph_with_one_message_per_sca
         types = {c.topic: c.msgtype for c in reader.connections}
     finally:
         reader.close()
-    # The bag was recorded before /diagnostics existed: it holds every other topic of the graph.
-    recorded_then = {t: ty for t, ty in topics.TOPIC_TYPES.items() if t != topics.DIAGNOSTICS}
+    # The bag was recorded before these topics existed: it holds every other topic of the graph.
+    added_since = {topics.DIAGNOSTICS, topics.GRID_MAP, topics.TF, topics.TF_STATIC, topics.AIRCRAFT_FIX}
+    recorded_then = {t: ty for t, ty in topics.TOPIC_TYPES.items() if t not in added_since}
     assert set(counts) == set(recorded_then) and types == recorded_then
-    for topic in topics.PER_SCAN_TOPICS:
+    for topic in set(topics.PER_SCAN_TOPICS) - added_since:
         assert counts[topic] == 24, topic
     with open(next(BAG.glob("*.mcap")), "rb") as f:
         decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())

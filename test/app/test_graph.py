@@ -77,8 +77,10 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
         scenario, tmp_path, processes=True, world=build_world(scenario, terrain=terrain), timeout_s=120
     )
     assert not run.interrupted
-    # The latched map and the diagnostics go out on the wall clock: their counts depend on the layout.
-    wall_clocked = {t: run.message_counts[t] for t in (topics.ELEVATION, topics.DIAGNOSTICS)}
+    # The latched map (in both forms) and the diagnostics depend on the layout: the in-process runner
+    # publishes a final map, and the diagnostics go out on the wall clock.
+    layout = (topics.ELEVATION, topics.GRID_MAP, topics.DIAGNOSTICS)
+    wall_clocked = {t: run.message_counts[t] for t in layout}
     assert run.message_counts == lockstep_run.message_counts | wall_clocked
     m_proc = compute_metrics(run.record.metrics_input(terrain.preload, truth))
     m_one = compute_metrics(lockstep_run.record.metrics_input(terrain.preload, truth))
