@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from grid_map_msgs.msg import GridMap
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -23,6 +24,7 @@ from terrain_mapping.domain.map_io import read_layers_geotiff
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import array_to_pointcloud2, elevation_grid_to_layers, radar_scan_msg
+from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
@@ -295,6 +297,37 @@ def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(wo
     np.testing.assert_array_equal(layers["elevation"], expected_elev[rs, cs])
     assert layers["update_count"].sum() == sum(s.cells_updated for s in probe.stats) > 0
     assert georef.north_deg == pytest.approx(world.grid.north_deg - rs.start * world.grid.dlat_deg)
+
+
+def test_a_grid_map_of_the_same_region_goes_out_with_each_elevation_grid_and_stays_latched(world):
+    with ros_session() as (context, executor):
+        mapper = start_mapper(context, executor, world, elevation_period_s=0.5)
+        probe = Probe(context, executor)
+        grid_maps: list[GridMap] = []
+        probe.node.create_subscription(GridMap, topics.GRID_MAP, grid_maps.append,
+                                       topics.qos_for_topic(topics.GRID_MAP, role="subscriber"))
+        probe.wait_matched(executor)
+        for k in range(3):  # scans 0 and 2 are 0.5 s apart: two maps
+            probe.scan_pub.publish(scan_msg(world, k))
+        assert spin_until(executor, lambda: len(probe.elevation) == len(grid_maps) == 2, timeout_s=20)
+        rs, cs = mapper.region()
+        late: list[GridMap] = []
+        late_node = Node("late", context=context)
+        executor.add_node(late_node)
+        late_node.create_subscription(GridMap, topics.GRID_MAP, late.append,
+                                      topics.qos_for_topic(topics.GRID_MAP, role="subscriber"))
+        assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no grid map"
+        spin_for(executor, 0.3)
+    assert [g.header.stamp for g in grid_maps] == [m.header.stamp for _t, m in probe.elevation]
+    assert len(late) == 1 and late[0].header.stamp == grid_maps[-1].header.stamp
+    layers, geometry, frame = grid_map_to_layers(late[0])
+    assert frame == "map" and set(layers) == set(mapper.mapper.map.layers())
+    # the metric grid covers every post of the region the ElevationGrid holds
+    r, c = np.meshgrid(np.arange(rs.start, rs.stop), np.arange(cs.start, cs.stop), indexing="ij")
+    x, y = world.grid.xy_of_cells(r.ravel(), c.ravel())
+    assert abs(x - geometry.center_x).max() < geometry.length_x / 2
+    assert abs(y - geometry.center_y).max() < geometry.length_y / 2
+    assert np.nanmax(layers["update_count"]) >= 1
 
 
 def test_the_elevation_rate_is_per_second_of_sim_time_however_fast_the_scans_come(world):

@@ -16,7 +16,9 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import NavSatFix
 from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
+from tf2_msgs.msg import TFMessage
 
 from radar_sim.node import RadarSimNode, SimConfig
 from terrain_mapping.app.closed_loop import build_world
@@ -24,7 +26,7 @@ from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.conversions import radar_points_from_cloud
+from terrain_mapping.ros.conversions import radar_points_from_cloud, stamp_seconds, transforms_from_msg
 
 from ..helpers import REPO, SMALL
 from ..ros_helpers import ros_session, spin_for, spin_until
@@ -245,3 +247,39 @@ def test_radar_executable_exits_nonzero_naming_a_bad_ros_arg():
     assert proc.returncode != 0
     assert "sigma_range_m" in proc.stderr and "[0, 1000]" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_the_radar_latches_the_static_frames_once_and_places_the_aircraft_with_every_scan(world):
+    with ros_session() as (context, executor):
+        radar = RadarSimNode(model=world.radar, context=context, sim_config=SimConfig(scans=10))
+        probe = Probe(context, executor)
+        moves: list[TFMessage] = []
+        fixes: list[NavSatFix] = []
+        probe.node.create_subscription(TFMessage, topics.TF, moves.append,
+                                       topics.qos_for_topic(topics.TF, role="subscriber"))
+        probe.node.create_subscription(NavSatFix, topics.AIRCRAFT_FIX, fixes.append,
+                                       topics.qos_for_topic(topics.AIRCRAFT_FIX, role="subscriber"))
+        executor.add_node(radar)
+        assert spin_until(executor, lambda: len(probe.scans) == 1 and moves and fixes)
+        assert spin_until(executor, lambda: probe.cmd_pub.get_subscription_count() > 0)
+        probe.command(1, 2.0)
+        assert spin_until(executor, lambda: len(probe.scans) == len(moves) == len(fixes) == 2)
+        # a viewer that joins late still gets the static frames, once: /tf_static is latched
+        statics: list[TFMessage] = []
+        late = Node("late", context=context)
+        executor.add_node(late)
+        late.create_subscription(TFMessage, topics.TF_STATIC, statics.append,
+                                 topics.qos_for_topic(topics.TF_STATIC, role="subscriber"))
+        assert spin_until(executor, lambda: statics, timeout_s=10)
+        spin_for(executor, 0.3)
+
+    assert len(statics) == 1
+    assert [(tf.parent, tf.child) for tf, _ in transforms_from_msg(statics[0])] == [
+        ("earth", "map"), ("base_link", "radar")]
+    for scan, move, fix in zip(probe.scans, moves, fixes, strict=True):
+        ((aircraft, stamp),) = transforms_from_msg(move)
+        assert (aircraft.parent, aircraft.child) == ("map", "base_link")
+        assert stamp == stamp_seconds(scan.header) == stamp_seconds(fix.header)
+        assert aircraft.translation == (scan.platform_position.x, scan.platform_position.y,
+                                        scan.platform_position.z)
+        assert (fix.latitude, fix.longitude) == (scan.platform_latitude_deg, scan.platform_longitude_deg)
