@@ -21,9 +21,14 @@ of this project), so each map message a graph run publishes is also served as a 
 of its posts in the ``map`` frame on :data:`MAP_POINTS_TOPIC` (thinned to at most
 :data:`MAP_POINTS_MAX` posts), built only while a client watches that channel.
 
-The server keeps nothing for clients that join late (it is a live view, the bag is the record); a message
-logged while no client subscribes to its channel is dropped by the SDK at no cost. This module imports
-rclpy only inside the functions that need it, so a replay without ROS can serve too.
+The server keeps nothing for clients that join late (it is a live view, the bag is the record), with one
+exception: for the latched topics (:data:`~terrain_mapping.ros.topics.LATCHED_TOPICS`: the map in both
+forms and ``/tf_static``, which goes out once, before scan 0) the last message is kept and sent again
+when a client subscribes to its channel, as a transient-local ROS publisher gives it to a late
+subscriber; without it a viewer that connects after the first scan would never learn where ``map`` is on
+Earth. A message logged while no client subscribes to its channel is dropped by the SDK at no cost.
+
+This module imports rclpy only inside the functions that need it, so a replay without ROS can serve too.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import threading
 import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
@@ -39,6 +45,7 @@ import foxglove
 import numpy as np
 from foxglove.channels import PointCloudChannel
 from foxglove.messages import PackedElementField, PackedElementFieldNumericType, PointCloud, Timestamp
+from foxglove.websocket import ServerListener
 from numpy.typing import NDArray
 
 from terrain_mapping.domain.errors import TerrainMappingError
@@ -132,9 +139,13 @@ class LiveView:
             for topic, msgtype in self.topic_types.items()
         }
         self._map_channel = PointCloudChannel(MAP_POINTS_TOPIC, context=self._context)
+        #: The last message of each latched topic served: (CDR bytes, log time ns), re-sent on subscribe.
+        self._latched: dict[str, tuple[bytes, int]] = {}
+        self._latched_lock = threading.Lock()
         try:
             self._server = foxglove.start_server(
-                name=SERVER_NAME, host=self.host, port=port, context=self._context
+                name=SERVER_NAME, host=self.host, port=port, context=self._context,
+                server_listener=_Latching(self),
             )
         except RuntimeError as exc:  # the SDK's FoxgloveError: bind or address lookup failed
             raise LiveViewError(
@@ -161,8 +172,20 @@ class LiveView:
         """
         if self._closed:
             return
-        self._channels[topic].log(bytes(data), log_time=log_time_ns or time.time_ns())
+        payload, log_time = bytes(data), log_time_ns or time.time_ns()
+        if topic in topics.LATCHED_TOPICS:
+            with self._latched_lock:
+                self._latched[topic] = (payload, log_time)
+        self._channels[topic].log(payload, log_time=log_time)
         self.counts[topic] += 1
+
+    def _resend_latched(self, topic: str) -> None:
+        """Send the last message of latched ``topic`` again (a client just subscribed to it)."""
+        with self._latched_lock:
+            last = self._latched.get(topic)
+        if last is not None and not self._closed:
+            # Every subscriber of the channel gets it: a repeat of the latched message is harmless.
+            self._channels[topic].log(last[0], log_time=last[1])
 
     # -- the feed of a graph run ---------------------------------------------------------------------
     def attach(self, node: Node) -> None:
@@ -271,6 +294,20 @@ class LiveView:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class _Latching(ServerListener):
+    """The server listener that hands a newly subscribed client the last message of a latched topic."""
+
+    def __init__(self, view: LiveView) -> None:
+        self._view = view
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        try:
+            if channel.topic in topics.LATCHED_TOPICS:
+                self._view._resend_latched(channel.topic)
+        except Exception as exc:  # the SDK's thread must not die of a view that cannot resend
+            self._view._warn_once("latched", f"a latched message is not re-sent: {exc}")
 
 
 def map_points(

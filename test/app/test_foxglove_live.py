@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats, RadarScan
+from tf2_msgs.msg import TFMessage
 from websockets.sync.client import ClientConnection, connect
 
 from scan_controller.policy import AzimuthDecision
@@ -37,11 +38,13 @@ from terrain_mapping.app.foxglove_live import (
 )
 from terrain_mapping.app.graph import run_graph
 from terrain_mapping.app.replay import ReplayedScan
+from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
+from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.domain.radar_scan import POINT_FIELDS
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import message_definition
-from terrain_mapping.ros.conversions import grid_region_georef, layers_to_elevation_grid
+from terrain_mapping.ros.conversions import grid_region_georef, layers_to_elevation_grid, tf_message
 
 from ..factories import scan_stats
 from ..helpers import REPO, SMALL, small_scenario_fixtures
@@ -215,6 +218,29 @@ def test_a_published_message_reaches_a_subscribed_client_as_its_cdr_bytes():
     assert (got.scan_id, got.k_final, got.gamma_max_mean, got.method) == (7, 3, 0.875, "gmm")
 
 
+def test_a_client_that_subscribes_late_gets_the_last_static_transforms_but_no_old_scans():
+    static = serialize_message(tf_message([earth_to_map(MapFrame(36.3, -84.25)), base_to_radar()],
+                                          stamp_s=1_735_689_600.0))
+    moving = serialize_message(tf_message([map_to_base([0.0, 0.0, 1500.0], 45.0)], stamp_s=1_735_689_600.0))
+    with LiveView("127.0.0.1:0") as view:
+        view.publish(topics.TF_STATIC, static)  # before any client: only the latched topic is kept
+        view.publish(topics.TF, moving)
+        with Client(view.url) as client:
+            client.read_advertised({topics.TF_STATIC, topics.TF})
+            client.subscribe(topics.TF_STATIC, topics.TF)
+            deadline = time.monotonic() + 10.0
+            while not client.received.get(topics.TF_STATIC):
+                assert time.monotonic() < deadline, f"no {topics.TF_STATIC} frame within 10 s"
+                client.poll(0.05)
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                client.poll(0.05)
+    (got,) = client.received[topics.TF_STATIC]
+    frames = [(t.header.frame_id, t.child_frame_id) for t in deserialize_message(got, TFMessage).transforms]
+    assert frames == [("earth", "map"), ("base_link", "radar")]
+    assert topics.TF not in client.received, "a message of a volatile topic was kept for a late client"
+
+
 def test_a_short_graph_run_is_served_live_as_it_is_recorded(scenario, terrain, tmp_path):
     short = scenario.with_overrides(scans=6)
     wanted = (topics.AZIMUTH_COMMAND, topics.MAPPER_STATS)
@@ -342,6 +368,9 @@ def test_the_layout_shows_served_topics_and_fields_our_messages_have():
     assert three_d and {topics.RADAR_POINTS, MAP_POINTS_TOPIC} <= set(three_d[0]["topics"]) <= served
     assert three_d[0]["topics"][topics.RADAR_POINTS]["colorField"] in POINT_FIELDS
     assert three_d[0]["topics"][MAP_POINTS_TOPIC]["colorField"] in "xyz"
+    # the refined map drawn as the GridMap it is, coloured by one of its layers; the camera on the aircraft
+    assert three_d[0]["topics"][topics.GRID_MAP]["colorField"] == "elevation"
+    assert three_d[0]["followTf"] == "base_link"
     paths = [path["value"] for key, p in panels.items() if key.startswith("Plot!") for path in p["paths"]]
     plotted = {}
     for path in paths:
