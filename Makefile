@@ -1,5 +1,5 @@
 # Two commands on a fresh clone: `make test` and `make demo`. Each does every set-up step itself
-# (venv from the lock, colcon build of both packages, environment) and skips what is already done.
+# (venv from the lock, colcon build of the packages, environment) and skips what is already done.
 
 SHELL := /bin/bash
 .SHELLFLAGS := -o pipefail -ec

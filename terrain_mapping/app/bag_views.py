@@ -147,7 +147,8 @@ def plot_grid_map_elevation(path: str | Path, views: BagViews, *, title: str = "
         ax.contour(np.where(updated, 1.0, 0.0), levels=[0.5], colors="magenta", linewidths=0.6,
                    extent=(x0 * km, x1 * km, y0 * km, y1 * km), origin="upper")
     if len(views.track):
-        ax.plot(views.track[:, 0] * km, views.track[:, 1] * km, color="black", lw=1.2, label="track (/tf)")
+        ax.plot(views.track[:, 0] * km, views.track[:, 1] * km, color="black", lw=1.2,
+                label=f"track ({topics.TF})")
         ax.plot(views.track[-1, 0] * km, views.track[-1, 1] * km, marker="^", color="red", ms=10,
                 markeredgecolor="white", linestyle="none", label="base_link (last)")
         ax.legend(loc="lower right", fontsize=8)

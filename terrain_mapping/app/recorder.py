@@ -3,8 +3,9 @@
 There is no rosbag2 in the PyPI ROS wheels, so this is the project's ``ros2 bag record``: rclpy raw
 subscriptions hand over the CDR bytes as received, and :class:`~terrain_mapping.ros.bag_types.BagWriter`
 (rosbags' rosbag2 writer over a checksummed MCAP storage) writes them untouched, each message to disk as
-it arrives. The project's message types are registered from ``msg_defs`` so the bag carries their full
-definitions (Foxglove and ``rosbags.highlevel.AnyReader`` decode them without this package). The run's
+it arrives. The project's message types and ``grid_map_msgs`` (which rosbags' Jazzy store lacks) are
+registered from their ``.msg`` files so the bag carries their full definitions (Foxglove and
+``rosbags.highlevel.AnyReader`` decode them without this package). The run's
 parameters go into the metadata's ``custom_data``; each topic's offered QoS (the graph's publisher
 profile, transient local for the latched map) into its ``offered_qos_profiles``.
 

@@ -36,8 +36,10 @@ from .cli_process import CliRun, own_domain, read_whole_bag, start_cli
 
 scenario, terrain = small_scenario_fixtures()
 
-#: How long the runs that are joined last (s): 4 Hz scans, so 4 × FIRST_S scans.
-FIRST_S = 12
+#: How long the runs that are joined last (s): 4 Hz scans, so 4 × FIRST_S scans. Long enough for the
+#: second run to start and meet the first on a loaded 2-core machine (at 12 s the overlap came down to
+#: about 1.5 s there, less than discovery may take, and the second run sometimes never saw the first).
+FIRST_S = 20
 
 
 @pytest.fixture(scope="module")
