@@ -17,6 +17,9 @@
   <depend>diagnostic_msgs</depend>
   <depend>terrain_mapping_msgs</depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- Where the environment lacks these two, msg_defs/compat builds interface-compatible copies. -->
+  <depend>grid_map_msgs</depend>
+  <depend>tf2_msgs</depend>
 
   <!-- Python libraries the code imports at run time (rosdep keys; this repository installs them from
        requirements.txt + constraints.txt, see the README). -->

@@ -13,6 +13,9 @@ RADAR_SCAN, RADAR_POINTS, MAPPER_STATS, GRID_UPDATES, ELEVATION, AZIMUTH_COMMAND
     topics.resolved((topics.RADAR_SCAN, topics.RADAR_POINTS, topics.MAPPER_STATS, topics.GRID_UPDATES,
                      topics.ELEVATION, topics.AZIMUTH_COMMAND, topics.CLOCK, topics.DIAGNOSTICS))
 )
+GRID_MAP, TF, TF_STATIC, AIRCRAFT_FIX = topics.resolved(
+    (topics.GRID_MAP, topics.TF, topics.TF_STATIC, topics.AIRCRAFT_FIX)
+)
 #: Every topic of the graph and its type, as recorded.
 TOPIC_TYPES = topics.topic_types()
 PER_SCAN_TOPICS = topics.resolved(topics.PER_SCAN_TOPICS)

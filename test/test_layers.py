@@ -215,7 +215,7 @@ def test_the_topic_scan_sees_a_literal_in_code_and_an_f_string_but_not_in_a_docs
 
 
 def test_the_graph_topics_are_those_of_the_design():
-    # relative names, so a namespace moves them; /clock and /diagnostics are global
+    # relative names, so a namespace moves them; /clock, /diagnostics, /tf and /tf_static are global
     assert topics.TOPIC_TYPES == {
         "radar/scan": "terrain_mapping_msgs/msg/RadarScan",
         "radar/points": "sensor_msgs/msg/PointCloud2",
@@ -225,6 +225,10 @@ def test_the_graph_topics_are_those_of_the_design():
         "scan_controller/command": "terrain_mapping_msgs/msg/AzimuthCommand",
         "/clock": "rosgraph_msgs/msg/Clock",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+        "terrain/grid_map": "grid_map_msgs/msg/GridMap",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+        "aircraft/fix": "sensor_msgs/msg/NavSatFix",
     }
 
 

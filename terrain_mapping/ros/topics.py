@@ -11,6 +11,7 @@ time source listens there) and ``/diagnostics`` (by convention: ``diagnostic_agg
 node (the recorder, the player, the replay, the run record, the graph runner, the live view) resolves
 them with :func:`resolve` against the run's namespace, as rcl resolves a node's names; bags hold the
 resolved (absolute) names, so a run in the root namespace records ``/radar/scan`` as bags always did.
+``/tf`` and ``/tf_static`` are global too, as tf2 listens there whatever the node's namespace.
 
 QoS roles. Each topic has a profile per role (:func:`qos_settings`):
 
@@ -19,12 +20,13 @@ topic                    reliability  durability       depth  why
 =======================  ===========  ===============  =====  ========================================
 per-scan links (scan,    reliable     transient local  100    a reader matched late (the lockstep
 stats, grid updates,                                          loop's, the recorder) still gets every
-command)                                                      scan: 25 s at 4 Hz, far more than
-                                                              discovery takes here (~2.5 s)
+command, ``/tf``,                                             scan: 25 s at 4 Hz, far more than
+``aircraft/fix``)                                             discovery takes here (~2.5 s)
 ``radar/points``         best effort  volatile         5      sensor data (``qos_profile_sensor_data``):
                                                               the scan's points again, for viewers
-``terrain/elevation``    reliable     transient local  1      the latched map: late joiners get the
-                                                              latest
+``terrain/elevation``,   reliable     transient local  1      the latched map (both forms) and the
+``terrain/grid_map``,                                         static transforms: late joiners get the
+``/tf_static``                                                latest
 ``/clock``               reliable     transient local  100    one tick per scan: the bag's log times,
                                                               and a lockstep run's end waits for it
 ``/diagnostics``         reliable     transient local  10     at most 1 Hz per node: late joiners get
@@ -60,12 +62,14 @@ if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
 __all__ = [
+    "AIRCRAFT_FIX",
     "AZIMUTH_COMMAND",
     "BEST_EFFORT_TOPICS",
     "CLOCK",
     "DIAGNOSTICS",
     "DIAGNOSTICS_DEPTH",
     "ELEVATION",
+    "GRID_MAP",
     "GRID_UPDATES",
     "HISTORY_DEPTH",
     "LATCHED_TOPICS",
@@ -77,6 +81,8 @@ __all__ = [
     "ROOT_NAMESPACE",
     "SAVE_MAP_SERVICE",
     "SENSOR_DATA_DEPTH",
+    "TF",
+    "TF_STATIC",
     "TOPIC_TYPES",
     "QosRole",
     "QosSettings",
@@ -108,6 +114,14 @@ DIAGNOSTICS = "/diagnostics"
 SAVE_MAP_SERVICE = "~/save_map"
 #: The namespace of a run that names none.
 ROOT_NAMESPACE = "/"
+#: The refined map around the aircraft as a grid_map_msgs/GridMap (map frame, latched like ELEVATION).
+GRID_MAP = "terrain/grid_map"
+#: The TF tree (REP-105; see terrain_mapping.domain.frames). Absolute by ROS convention: tf2 listens on
+#: /tf and /tf_static whatever the node's namespace.
+TF = "/tf"
+TF_STATIC = "/tf_static"
+#: The aircraft's position per scan as a sensor_msgs/NavSatFix.
+AIRCRAFT_FIX = "aircraft/fix"
 
 #: Every topic of the graph and its type, by the name the nodes use (relative or global); a bag
 #: holds them resolved in the run's namespace (:func:`topic_types`).
@@ -120,20 +134,25 @@ TOPIC_TYPES: dict[str, str] = {
     AZIMUTH_COMMAND: "terrain_mapping_msgs/msg/AzimuthCommand",
     CLOCK: "rosgraph_msgs/msg/Clock",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    GRID_MAP: "grid_map_msgs/msg/GridMap",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
+    AIRCRAFT_FIX: "sensor_msgs/msg/NavSatFix",
 }
 
 #: Topics with one message per scan in lockstep; a lockstep run is over when the recorder holds all of
 #: them but the best-effort ones. (Waiting for the stats and commands alone could close the bag while
 #: the last scan's messages on other writers are still in flight.)
 PER_SCAN_TOPICS: tuple[str, ...] = (
-    RADAR_SCAN, RADAR_POINTS, CLOCK, MAPPER_STATS, GRID_UPDATES, AZIMUTH_COMMAND
+    RADAR_SCAN, RADAR_POINTS, CLOCK, MAPPER_STATS, GRID_UPDATES, AZIMUTH_COMMAND, TF, AIRCRAFT_FIX
 )
 #: Sensor data, best effort for every role: a message may be lost, so a lockstep run waits for these
 #: only briefly after the rest (and counts what it lost), never until they are complete.
 BEST_EFFORT_TOPICS = frozenset({RADAR_POINTS})
 
-#: The latched map: one message of history, delivered to late joiners.
-LATCHED_TOPICS = frozenset({ELEVATION})
+#: Latched: one message of history, delivered to late joiners (the map in both forms, and the static
+#: transforms, all of them in one message as tf2's static broadcaster keeps them).
+LATCHED_TOPICS = frozenset({ELEVATION, GRID_MAP, TF_STATIC})
 #: History a publisher of a per-scan topic keeps for late joiners: 25 s of scans at 4 Hz, far more than
 #: discovery takes (~2.5 s at worst here), and small enough that the history costs each node only a
 #: few MB. Readers that must not miss a message queue as many.

@@ -43,7 +43,7 @@ AIRCRAFT = {
     "/uav2": {"seed": 2, "flight": {"start": {"lat": 36.25, "lon": -84.30}, "heading_deg": 120}},
 }
 #: The names every node has outside its namespace: the global topics, and rclpy's own.
-GLOBAL = {topics.CLOCK, topics.DIAGNOSTICS, "/rosout", "/parameter_events"}
+GLOBAL = {topics.CLOCK, topics.DIAGNOSTICS, topics.TF, topics.TF_STATIC, "/rosout", "/parameter_events"}
 
 scenario, terrain = small_scenario_fixtures()
 

@@ -12,6 +12,7 @@ import yaml
 from rclpy.context import Context
 
 from radar_sim.node import RadarSimNode
+from terrain_mapping.app.param_files import ANY_NAMESPACE
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.ros.package_paths import PACKAGE_SCHEME, resolve_path
 
@@ -78,7 +79,8 @@ def package_paths_in_shipped_files() -> dict[str, str]:
     """``{node/parameter: value}`` of every package:// value in the shipped parameter files."""
     found = {}
     for node in ("radar_sim", "terrain_mapper", "scan_controller"):
-        params = yaml.safe_load((REPO / "config" / f"{node}.yaml").read_text())[node]["ros__parameters"]
+        text = (REPO / "config" / f"{node}.yaml").read_text()
+        params = yaml.safe_load(text)[f"{ANY_NAMESPACE}{node}"]["ros__parameters"]
         found.update({f"{node}/{k}": v for k, v in params.items()
                       if isinstance(v, str) and v.startswith(PACKAGE_SCHEME)})
     return found

@@ -29,11 +29,12 @@ def test_names_resolve_as_rcl_expands_them_for_a_node_in_the_namespace(namespace
         assert topics.resolve(name, namespace) == expand_topic_name(name, "any_node", namespace), name
 
 
-def test_the_graph_topics_move_with_the_namespace_but_clock_and_diagnostics():
+def test_the_graph_topics_move_with_the_namespace_but_clock_diagnostics_and_tf():
     moved = topics.topic_types("/uav1")
     assert set(moved) == {"/uav1/radar/scan", "/uav1/radar/points", "/uav1/terrain/stats",
-                          "/uav1/terrain/grid_updates", "/uav1/terrain/elevation",
-                          "/uav1/scan_controller/command", "/clock", "/diagnostics"}
+                          "/uav1/terrain/grid_updates", "/uav1/terrain/elevation", "/uav1/terrain/grid_map",
+                          "/uav1/scan_controller/command", "/uav1/aircraft/fix",
+                          "/clock", "/diagnostics", "/tf", "/tf_static"}
     # the root namespace records the names every existing bag holds
     assert topics.resolve(topics.RADAR_SCAN) == "/radar/scan"
     assert list(topics.topic_types().values()) == list(topics.TOPIC_TYPES.values())
@@ -96,7 +97,8 @@ def test_publisher_histories_are_sized_for_their_role():
         topics.RADAR_SCAN: topics.HISTORY_DEPTH, topics.MAPPER_STATS: topics.HISTORY_DEPTH,
         topics.GRID_UPDATES: topics.HISTORY_DEPTH, topics.AZIMUTH_COMMAND: topics.HISTORY_DEPTH,
         topics.CLOCK: topics.HISTORY_DEPTH, topics.ELEVATION: 1, topics.RADAR_POINTS: 5,
-        topics.DIAGNOSTICS: topics.DIAGNOSTICS_DEPTH,
+        topics.DIAGNOSTICS: topics.DIAGNOSTICS_DEPTH, topics.GRID_MAP: 1, topics.TF_STATIC: 1,
+        topics.TF: topics.HISTORY_DEPTH, topics.AIRCRAFT_FIX: topics.HISTORY_DEPTH,
     }
     reliable = {t for t in topics.TOPIC_TYPES if topics.qos_settings(t).reliable}
     assert reliable == set(topics.TOPIC_TYPES) - topics.BEST_EFFORT_TOPICS
