@@ -21,7 +21,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(ROOT)/$(VENV) CMAKE_PREFIX_PATH=$(ROOT)/$(VENV) \
 PIP_FILTER := sed '/is ignored: it is neither a file nor a directory/d'
 
 MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml \
-	$(wildcard msg_defs/compat/*/msg/*.msg msg_defs/compat/*/CMakeLists.txt msg_defs/compat/*/package.xml)
+	$(wildcard msg_defs/cmake/*.cmake msg_defs/compat/*/msg/*.msg msg_defs/compat/*/CMakeLists.txt msg_defs/compat/*/package.xml)
 
 .PHONY: help venv build test demo bench lint lock clean distclean
 

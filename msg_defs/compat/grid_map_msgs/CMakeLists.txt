@@ -18,21 +18,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES std_msgs geometry_msgs
 )
 
-# The PyPI ROS 2 wheels export <pkg>__rosidl_generator_py targets whose include directories point at the
-# machine the wheels were built on; drop the ones that do not exist (as in msg_defs/CMakeLists.txt).
-get_property(_imported_targets DIRECTORY PROPERTY IMPORTED_TARGETS)
-foreach(_t IN LISTS _imported_targets)
-  get_target_property(_inc "${_t}" INTERFACE_INCLUDE_DIRECTORIES)
-  if(_inc)
-    set(_keep "")
-    foreach(_d IN LISTS _inc)
-      if(EXISTS "${_d}" OR _d MATCHES "^\\$<")
-        list(APPEND _keep "${_d}")
-      endif()
-    endforeach()
-    set_target_properties("${_t}" PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_keep}")
-  endif()
-endforeach()
+# The PyPI wheels' stale include directories (see that file).
+include("${CMAKE_CURRENT_SOURCE_DIR}/../../cmake/drop_missing_include_dirs.cmake")
 
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
