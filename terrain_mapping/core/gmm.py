@@ -20,7 +20,14 @@ invariant to that translation, so the BIC equals the BIC on the original points.
 Speed: one EM iteration is a single fused pass over the points (E-step and the sufficient statistics of
 the M-step together, hand-written 3x3 Cholesky), compiled with numba in :mod:`.gmm_kernels`. The
 statistics are accumulated around each component's previous mean, which keeps the one-pass covariance
-free of cancellation.
+free of cancellation. With ``precision="auto"`` (the default) and ``tol >= 1e-4`` the iterations run in
+float32 (:mod:`.gmm_kernels_f32`: eight points per SIMD instruction instead of four; the stopping test
+keeps scikit-learn's meaning because the float32 change of the mean log-likelihood is within 1.5 % of
+``tol`` of the float64 one); the returned model is scored in float64, so its ``bic`` is exact for its
+parameters. A fit whose
+float32 iteration loses a covariance's positive definiteness (degenerate points) is run again in
+float64. ``precision="float64"`` runs every iteration in float64. A sweep validates, centres and
+converts the points once for all its fits.
 
 Degenerate input: a K with fewer points than components is skipped by the sweep; if no K of the range is
 possible :class:`InsufficientPointsError` is raised. Duplicate and collinear points are fine
@@ -35,14 +42,17 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core import gmm_kernels
+from terrain_mapping.core import gmm_kernels, gmm_kernels_f32
 from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
+    "EM_PRECISIONS",
+    "EmPrecision",
     "GmmError",
     "InsufficientPointsError",
     "GaussianMixtureModel",
@@ -57,6 +67,13 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+_Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3), covariances (K, 3, 3))
+
+#: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4``
+#: (:data:`.gmm_kernels_f32.TOL_MIN`), float64 otherwise; ``float64`` = always float64. Scoring (BIC,
+#: responsibilities, γ_max) is float64 either way.
+EmPrecision = Literal["auto", "float64"]
+EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
 
 
 class GmmError(TerrainMappingError, ValueError):
@@ -80,6 +97,28 @@ def _as_points(points: object, name: str = "points") -> FloatArray:
         bad = int((~np.isfinite(arr)).any(axis=1).sum())
         raise GmmError(f"{name} holds {bad} non-finite row(s); drop NaN/inf points before fitting")
     return arr
+
+
+class _Points:
+    """Validated points, centred on their mean once, in the layouts the kernels read.
+
+    Attributes: ``x`` (N, 3) the input as float64, ``origin`` (3,) their mean, ``xc`` (N, 3) and ``xs``
+    (3, N) the centred points, and ``xs32`` (3, N) those as float32 (made on first use).
+    """
+
+    def __init__(self, points: object) -> None:
+        self.x = _as_points(points)
+        self.n = int(self.x.shape[0])
+        self.origin = self.x.mean(axis=0) if self.n else np.zeros(3)
+        self.xc = np.ascontiguousarray(self.x - self.origin)
+        self.xs = np.ascontiguousarray(self.xc.T)
+        self._xs32: NDArray[np.float32] | None = None
+
+    @property
+    def xs32(self) -> NDArray[np.float32]:
+        if self._xs32 is None:
+            self._xs32 = self.xs.astype(np.float32)
+        return self._xs32
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,21 +215,27 @@ class GaussianMixtureModel:
         """Log-density ``log p(x)`` of each point, shape (N,), natural log, per cubic input unit."""
         return self._score(points)[0]
 
+    def _total_log_likelihood(self, points: object) -> tuple[float, int]:
+        x = _as_points(points)
+        total = gmm_kernels.log_likelihood(np.ascontiguousarray(x.T), self.weights, self.means,
+                                           *self._factors)
+        return float(total), int(x.shape[0])
+
     def log_likelihood(self, points: object) -> float:
         """Total log-likelihood of ``points`` (N, 3) under the model."""
-        return float(self._score(points)[0].sum())
+        return self._total_log_likelihood(points)[0]
 
     def mean_log_likelihood(self, points: object) -> float:
         """Mean log-likelihood per point (scikit-learn's ``score``); NaN for no points."""
-        ll = self._score(points)[0]
-        return float(ll.mean()) if ll.size else math.nan
+        total, n = self._total_log_likelihood(points)
+        return total / n if n else math.nan
 
     def bic_on(self, points: object) -> float:
         """BIC of the model on ``points`` (N, 3): ``-2 * log L + p * log(N)``."""
-        ll = self._score(points)[0]
-        if ll.size == 0:
+        total, n = self._total_log_likelihood(points)
+        if n == 0:
             raise InsufficientPointsError("BIC needs at least one point; got none")
-        return float(-2.0 * ll.sum() + n_parameters(self.n_components) * math.log(ll.size))
+        return -2.0 * total + n_parameters(self.n_components) * math.log(n)
 
     def responsibilities(self, points: object) -> FloatArray:
         """Posterior responsibilities ``γ_k(x_i)``, shape (N, K); each row sums to 1."""
@@ -251,24 +296,25 @@ def kmeans(points: object, n_clusters: int, *, seed: int = 0, max_iter: int = 10
     centers : ndarray, shape (n_clusters, 3)
     labels : ndarray, shape (N,), int64
     """
-    x = _as_points(points)
-    n = x.shape[0]
-    if not 1 <= n_clusters <= n:
+    p = _Points(points)
+    if not 1 <= n_clusters <= p.n:
         raise InsufficientPointsError(f"k-means with {n_clusters} clusters needs at least that many points; "
-                                      f"got {n}")
-    origin = x.mean(axis=0)
-    xc = np.ascontiguousarray(x - origin)
-    centers, labels = _kmeans_centred(xc, n_clusters, seed=seed, max_iter=max_iter)
-    return centers + origin, labels
+                                      f"got {p.n}")
+    centers, labels = _kmeans_centred(p, n_clusters, seed=seed, max_iter=max_iter)
+    return centers + p.origin, labels
 
 
-def _kmeans_centred(xc: FloatArray, k: int, *, seed: int, max_iter: int
-                    ) -> tuple[FloatArray, NDArray[np.int64]]:
-    rng = np.random.default_rng([seed, k])
-    u = rng.random(1 + (k - 1) * (2 + int(math.log(k))))
-    centers = gmm_kernels.kmeanspp(xc, k, u)
-    labels = np.full(xc.shape[0], -1, dtype=np.int64)
-    gmm_kernels.lloyd(xc, np.ascontiguousarray(xc.T), centers, max_iter, labels)
+@functools.lru_cache(maxsize=256)
+def _kmeanspp_uniforms(seed: int, k: int) -> FloatArray:
+    """The uniform numbers of :func:`.gmm_kernels.kmeanspp` for (seed, k), drawn once per process (making
+    the generator costs more than a small k-means). Shared: read them, never write them."""
+    return np.random.default_rng([seed, k]).random(1 + (k - 1) * (2 + int(math.log(k))))
+
+
+def _kmeans_centred(p: _Points, k: int, *, seed: int, max_iter: int) -> tuple[FloatArray, NDArray[np.int64]]:
+    centers = gmm_kernels.kmeanspp(p.xc, k, _kmeanspp_uniforms(seed, k))
+    labels = np.full(p.n, -1, dtype=np.int64)
+    gmm_kernels.lloyd(p.xc, p.xs, centers, max_iter, labels)
     return centers, labels
 
 
@@ -282,6 +328,7 @@ def fit_gmm(
     seed: int = 0,
     init: GaussianMixtureModel | None = None,
     kmeans_max_iter: int = 100,
+    precision: EmPrecision = "auto",
 ) -> GaussianMixtureModel:
     """Fit one full-covariance GMM by EM.
 
@@ -299,6 +346,8 @@ def fit_gmm(
         Warm start: start EM from this model's parameters (same K) instead of k-means.
     kmeans_max_iter : int
         Lloyd iterations of the initialisation at most.
+    precision : {"auto", "float64"}
+        Arithmetic of the EM iterations (:data:`EmPrecision`).
 
     Raises
     ------
@@ -307,39 +356,56 @@ def fit_gmm(
     GmmError
         If a covariance fails the Cholesky factorisation (raise ``reg_covar``).
     """
-    x = _as_points(points)
-    n, k = x.shape[0], int(n_components)
-    if k < 1 or n < k:
-        raise InsufficientPointsError(f"a {k}-component GMM needs at least {max(k, 1)} points; got {n}")
-    origin = x.mean(axis=0)
-    xc = np.ascontiguousarray(x - origin)
+    return _fit(_Points(points), int(n_components), tol=tol, max_iter=max_iter, reg_covar=reg_covar,
+                seed=seed, init=init, kmeans_max_iter=kmeans_max_iter, precision=precision)
+
+
+def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, seed: int,
+         init: GaussianMixtureModel | _Start | None, kmeans_max_iter: int, precision: EmPrecision
+         ) -> GaussianMixtureModel:
+    """:func:`fit_gmm` on points already validated and centred (a sweep's many fits share them); ``init``
+    also takes bare (weights, means, covariances) in input units."""
+    if precision not in EM_PRECISIONS:
+        raise GmmError(f"precision must be one of {', '.join(EM_PRECISIONS)}; got {precision!r}")
+    if k < 1 or p.n < k:
+        raise InsufficientPointsError(f"a {k}-component GMM needs at least {max(k, 1)} points; got {p.n}")
     weights, means, covs = np.empty(k), np.empty((k, 3)), np.empty((k, 3, 3))
     if init is not None:
-        if init.n_components != k:
-            raise GmmError(f"warm start model has K={init.n_components}, expected {k}")
-        weights[:] = init.weights
-        means[:] = init.means - origin
-        covs[:] = init.covariances
+        w0, m0, c0 = (init.weights, init.means, init.covariances) if isinstance(init, GaussianMixtureModel) \
+            else init
+        if w0.shape[0] != k:
+            raise GmmError(f"warm start model has K={w0.shape[0]}, expected {k}")
+        weights[:] = w0
+        means[:] = m0 - p.origin
+        covs[:] = c0
     else:
-        _, labels = _kmeans_centred(xc, k, seed=seed, max_iter=kmeans_max_iter)
-        gmm_kernels.params_from_labels(xc, labels, reg_covar, weights, means, covs)
+        _, labels = _kmeans_centred(p, k, seed=seed, max_iter=kmeans_max_iter)
+        gmm_kernels.params_from_labels(p.xc, labels, reg_covar, weights, means, covs)
     trace = np.empty(max_iter)
-    xs = np.ascontiguousarray(xc.T)  # (3, N): the EM kernel runs unit-stride loops per coordinate
-    n_iter, converged, ok = gmm_kernels.em(xs, weights, means, covs, tol, max_iter, reg_covar, trace)
-    if not ok:
-        raise GmmError(f"EM for K={k} met a covariance that is not positive definite; increase reg_covar "
-                       f"(now {reg_covar:g}) or use fewer components")
+    pc, logdet = np.empty((k, 6)), np.empty(k)
+    single = precision == "auto" and tol >= gmm_kernels_f32.TOL_MIN
+    if single:
+        start = weights.copy(), means.copy(), covs.copy()
+        n_iter, converged, ok = gmm_kernels_f32.em(p.xs32, weights, means, covs, tol, max_iter, reg_covar,
+                                                   trace)
+        if not (ok and gmm_kernels.chol_factors(covs, pc, logdet)):
+            logger.debug("float32 EM for K=%d lost positive definiteness; running it in float64", k)
+            weights[:], means[:], covs[:] = start
+            single = False
+    if not single:
+        n_iter, converged, ok = gmm_kernels.em(p.xs, weights, means, covs, tol, max_iter, reg_covar, trace)
+        if not ok:
+            raise GmmError(f"EM for K={k} met a covariance that is not positive definite; increase "
+                           f"reg_covar (now {reg_covar:g}) or use fewer components")
+        if not gmm_kernels.chol_factors(covs, pc, logdet):
+            raise GmmError(f"EM for K={k} ended on a covariance that is not positive definite; "
+                           "increase reg_covar")
     if not converged:
         logger.debug("EM for K=%d did not converge in %d iterations (tol %g)", k, max_iter, tol)
-    mx, ssum, labels_out = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
-    pc, logdet = np.empty((k, 6)), np.empty(k)
-    if not gmm_kernels.chol_factors(covs, pc, logdet):
-        raise GmmError(f"EM for K={k} ended on a covariance that is not positive definite; "
-                       "increase reg_covar")
-    gmm_kernels.score(xs, weights, means, pc, logdet, mx, ssum, labels_out)
-    bic = -2.0 * float(mx.sum() + np.log(ssum).sum()) + n_parameters(k) * math.log(n)
-    return GaussianMixtureModel.of(weights, means + origin, covs, bic=bic, converged=bool(converged),
-                                n_iter=int(n_iter), loglik_trace=trace[:n_iter].copy(), n_points=n)
+    total = gmm_kernels.log_likelihood(p.xs, weights, means, pc, logdet)
+    bic = -2.0 * total + n_parameters(k) * math.log(p.n)
+    return GaussianMixtureModel.of(weights, means + p.origin, covs, bic=bic, converged=bool(converged),
+                                   n_iter=int(n_iter), loglik_trace=trace[:n_iter].copy(), n_points=p.n)
 
 
 def fit_gmm_sweep(
@@ -353,6 +419,7 @@ def fit_gmm_sweep(
     reg_covar: float = 1e-6,
     warm: Mapping[int, GaussianMixtureModel] | None = None,
     split_init: bool = True,
+    precision: EmPrecision = "auto",
 ) -> GmmSweep:
     """Fit K = k_min..k_max and keep every model; ``best`` is the minimum BIC.
 
@@ -361,28 +428,33 @@ def fit_gmm_sweep(
     model with one component split in two (:func:`_split_component`) and keeps the better BIC: EM only
     finds a local optimum, and this second, cheap start (it begins near convergence) removes most of
     the bad optima a single k-means start falls into. ``split_init=False`` is scikit-learn's single
-    start (``n_init=1``). Raises :class:`InsufficientPointsError` if no K is possible.
+    start (``n_init=1``). ``precision`` is :func:`fit_gmm`'s. Raises :class:`InsufficientPointsError` if no
+    K is possible.
     """
     if not 1 <= k_min <= k_max:
         raise GmmError(f"need 1 <= k_min <= k_max; got k_min={k_min}, k_max={k_max}")
-    x = _as_points(points)
+    p = _Points(points)
+
+    def fit(k: int, init: GaussianMixtureModel | _Start | None) -> GaussianMixtureModel:
+        return _fit(p, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar, seed=seed, init=init,
+                    kmeans_max_iter=100, precision=precision)
+
     models: dict[int, GaussianMixtureModel] = {}
     skipped: list[int] = []
     for k in range(k_min, k_max + 1):
-        if x.shape[0] < k:
+        if p.n < k:
             skipped.append(k)
             continue
         init = None if warm is None else warm.get(k)
         try:
-            model = fit_gmm(x, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar, seed=seed, init=init)
+            model = fit(k, init)
         except GmmError as exc:
             logger.info("skipping K=%d: %s", k, exc)
             skipped.append(k)
             continue
         if split_init and init is None and (k - 1) in models:
             try:
-                alt = fit_gmm(x, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar,
-                              init=_split_component(models[k - 1]))
+                alt = fit(k, _split_parameters(models[k - 1]))
             except GmmError as exc:
                 logger.debug("split start for K=%d failed: %s", k, exc)
             else:
@@ -390,7 +462,7 @@ def fit_gmm_sweep(
         models[k] = model
     if not models:
         raise InsufficientPointsError(
-            f"no GMM with K in [{k_min}, {k_max}] could be fitted on {x.shape[0]} point(s); "
+            f"no GMM with K in [{k_min}, {k_max}] could be fitted on {p.n} point(s); "
             f"at least {k_min} distinct points are needed"
         )
     best = min(models.values(), key=lambda m: (m.bic, m.n_components))
@@ -404,6 +476,11 @@ def _split_component(model: GaussianMixtureModel, j: int | None = None) -> Gauss
     The two halves sit at ``mean ± 0.6 sqrt(λ) v`` (λ, v the principal eigenpair), each with half the
     weight and the covariance shrunk by ``0.6 λ`` along ``v`` (stays positive definite).
     """
+    return GaussianMixtureModel.of(*_split_parameters(model, j))
+
+
+def _split_parameters(model: GaussianMixtureModel, j: int | None = None) -> _Start:
+    """:func:`_split_component`'s (weights, means, covariances), without building a model."""
     lam, vec = np.linalg.eigh(model.covariances)
     if j is None:
         j = int(np.argmax(model.weights * lam[:, -1]))
@@ -411,11 +488,10 @@ def _split_component(model: GaussianMixtureModel, j: int | None = None) -> Gauss
     offset = 0.6 * math.sqrt(big) * v
     cov = model.covariances[j] - 0.6 * big * np.outer(v, v)
     keep = np.arange(model.n_components) != j
-    return GaussianMixtureModel.of(
-        np.r_[model.weights[keep], [model.weights[j] / 2.0] * 2],
-        np.r_[model.means[keep], [model.means[j] + offset, model.means[j] - offset]],
-        np.r_[model.covariances[keep], [cov, cov]],
-    )
+    half = model.weights[j] / 2.0
+    return (np.concatenate([model.weights[keep], [half, half]]),
+            np.concatenate([model.means[keep], [model.means[j] + offset, model.means[j] - offset]]),
+            np.concatenate([model.covariances[keep], [cov, cov]]))
 
 
 def fit_gmm_bic(
@@ -427,6 +503,7 @@ def fit_gmm_bic(
     seed: int = 0,
     *,
     split_init: bool = True,
+    precision: EmPrecision = "auto",
 ) -> GaussianMixtureModel:
     """The minimum-BIC full-covariance GMM over K = k_min..k_max (cold start, deterministic by seed).
 
@@ -442,6 +519,8 @@ def fit_gmm_bic(
         Initialisation seed.
     split_init : bool
         Also start each K from the split K - 1 model and keep the better (see :func:`fit_gmm_sweep`).
+    precision : {"auto", "float64"}
+        Arithmetic of the EM iterations (:data:`EmPrecision`); the BIC is float64 either way.
 
     Returns
     -------
@@ -453,5 +532,6 @@ def fit_gmm_bic(
     InsufficientPointsError
         If fewer than ``k_min`` points are given.
     """
-    sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init)
+    sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init,
+                          precision=precision)
     return sweep.best

@@ -24,9 +24,12 @@ Kernels:
 - :func:`exp_block`: ``exp(v)`` of up to :data:`BLOCK` values ``v <= 0`` (a vectorisable polynomial).
 - :func:`score`: ``xs`` (3, N) -> per point the largest weighted log-density, the sum over components of
   ``exp(term - largest)`` and the argmax component, each (N,).
-- :func:`em`: EM iterations from a starting (weights, means, covariances), updated in place.
+- :func:`log_likelihood`: ``xs`` (3, N) -> the total log-likelihood (the BIC's), without per-point output.
+- :func:`em`: EM iterations from a starting (weights, means, covariances), updated in place (float64;
+  :mod:`.gmm_kernels_f32` has the float32 iteration :mod:`.gmm` uses at the paper's ``tol``).
 - :func:`kmeanspp`: greedy k-means++ centres (k, 3) from ``x`` (N, 3) and uniform random numbers.
-- :func:`assign`: nearest centre of each point of ``xs`` (3, N).
+- :func:`assign`: nearest centre of each point of ``xs`` (3, N), branch-free so it vectorises.
+- :func:`cluster_sums`: per-cluster counts and coordinate sums of labelled points.
 - :func:`lloyd`: Lloyd iterations on centres (k, 3), labels (N,) in place.
 - :func:`params_from_labels`: the M-step of one-hot responsibilities (hard labels (N,)).
 
@@ -50,22 +53,25 @@ __all__ = [
     "block_log_density",
     "block_log_sum_exp",
     "chol_factors",
+    "cluster_sums",
     "component_offsets",
     "em",
     "exp_block",
     "kmeanspp",
     "lloyd",
+    "log_likelihood",
     "log_prob",
     "m_step",
     "params_from_labels",
     "score",
+    "sum_log_sum_exp",
 ]
 
 LOG_2PI_3 = 3.0 * math.log(2.0 * math.pi)  # log((2 pi)^3), the 3-D normal's normalisation
 EPS10 = 10.0 * float(np.finfo(np.float64).eps)  # scikit-learn's guard against empty components
 
-# Fast maths without assuming away inf/NaN (no ``nnan``/``ninf``): assign() starts from an infinite
-# distance and em() from a log-likelihood of -inf. Reassociation and contraction let LLVM vectorise.
+# Fast maths without assuming away inf/NaN (no ``nnan``/``ninf``): em() starts from a log-likelihood of
+# -inf. Reassociation and contraction let LLVM vectorise.
 FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
 BLOCK = 256  # points per block: the E-step's (K, BLOCK) scratch (2 KB per component) stays in cache
 LOG2E = 1.4426950408889634  # 1 / ln 2
@@ -380,6 +386,58 @@ def score(xs, weights, means, pc, logdet, mx_out, s_out, labels):  # pragma: no 
                           True)
 
 
+@njit(inline="always")
+def sum_log_sum_exp(mx, ssum, nb):  # pragma: no cover - compiled
+    """``sum_j mx[j] + log(ssum[j])`` for ``j < nb``, each ``ssum`` in [1, K] (K <= 1000).
+
+    One ``log`` per 32 points, of the product of their sums (at most 1000^32, far from overflow): libm's
+    ``log`` does not vectorise.
+    """
+    total = 0.0
+    for j0 in range(0, nb, 32):
+        prod = 1.0
+        for j in range(j0, min(j0 + 32, nb)):
+            total += mx[j]
+            prod *= ssum[j]
+        total += math.log(prod)
+    return total
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def log_likelihood(xs, weights, means, pc, logdet):  # pragma: no cover - compiled
+    """Total log-likelihood of the points under the mixture (the E-step of :func:`score`, summed).
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units.
+    weights, means, pc, logdet : ndarray, shapes (K,), (K, 3), (K, 6), (K,)
+        The mixture, ``pc`` and ``logdet`` from :func:`chol_factors`.
+
+    Returns
+    -------
+    float
+        ``sum_i log p(x_i)``, natural log, densities per cubic input unit.
+    """
+    n, kk = xs.shape[1], weights.shape[0]
+    base = np.empty(kk)
+    component_offsets(weights, logdet, base)
+    lp = np.empty((kk, BLOCK))
+    mx = np.empty(BLOCK)
+    ssum = np.empty(BLOCK)
+    tmp = np.empty(BLOCK)
+    ebits = np.empty(BLOCK, dtype=np.int64)
+    efloat = ebits.view(np.float64)
+    no_labels = np.empty(0, dtype=np.int64)
+    total = 0.0
+    for b0 in range(0, n, BLOCK):
+        nb = min(BLOCK, n - b0)
+        block_log_sum_exp(xs[0, b0:b0 + nb], xs[1, b0:b0 + nb], xs[2, b0:b0 + nb], nb, means, pc, base, lp,
+                          mx, ssum, tmp, ebits, efloat, no_labels, False)
+        total += sum_log_sum_exp(mx, ssum, nb)
+    return total
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover - compiled
     """EM iterations of a full-covariance mixture, parameters updated in place.
@@ -444,14 +502,7 @@ def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover
             x2 = xs[2, b0:b0 + nb]
             block_log_sum_exp(x0, x1, x2, nb, means, pc, base, lp, mx, ssum, tmp, ebits, efloat, no_labels,
                               False)
-            # Each sum lies in [1, K], so a product of 32 of them cannot overflow: one log per 32
-            # points instead of one per point (libm's log does not vectorise either).
-            for j0 in range(0, nb, 32):
-                prod = 1.0
-                for j in range(j0, min(j0 + 32, nb)):
-                    total += mx[j]
-                    prod *= ssum[j]
-                total += math.log(prod)
+            total += sum_log_sum_exp(mx, ssum, nb)
             for j in range(nb):
                 ssum[j] = 1.0 / ssum[j]
             for k in range(kk):
@@ -558,7 +609,7 @@ def kmeanspp(x, k, u):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def assign(xs, centers, labels, best):  # pragma: no cover - compiled
+def assign(xs, centers, labels, best, nearest):  # pragma: no cover - compiled
     """Nearest centre of each point (lowest index on ties).
 
     Parameters
@@ -571,6 +622,8 @@ def assign(xs, centers, labels, best):  # pragma: no cover - compiled
         Input: the previous labels; output: the new ones.
     best : ndarray, shape (N,)
         Output: squared distance to the nearest centre, squared input units.
+    nearest : ndarray, shape (N,)
+        Scratch: the running nearest centre of each point, as a double.
 
     Returns
     -------
@@ -578,24 +631,60 @@ def assign(xs, centers, labels, best):  # pragma: no cover - compiled
         How many labels changed.
     """
     n, k = xs.shape[1], centers.shape[0]
-    new = np.empty(n, dtype=np.int64)
+    c0, c1, c2 = centers[0, 0], centers[0, 1], centers[0, 2]
     for j in range(n):
-        best[j] = np.inf
-        new[j] = 0
-    for c in range(k):
+        d0, d1, d2 = xs[0, j] - c0, xs[1, j] - c1, xs[2, j] - c2
+        best[j] = d0 * d0 + d1 * d1 + d2 * d2
+        nearest[j] = 0.0
+    for c in range(1, k):
         c0, c1, c2 = centers[c, 0], centers[c, 1], centers[c, 2]
+        cf = float(c)
+        # No branch and no conditional store, so the loop vectorises: the distance through a select
+        # (a min instruction), the label as l + m (c - l) with m in {0, 1}, exact for small integers.
+        # Written as "if closer: store" or as a select on the label, it compiles to masked stores.
         for j in range(n):
             d0, d1, d2 = xs[0, j] - c0, xs[1, j] - c1, xs[2, j] - c2
             d = d0 * d0 + d1 * d1 + d2 * d2
-            if d < best[j]:
-                best[j] = d
-                new[j] = c
+            b = best[j]
+            m = 1.0 if d < b else 0.0
+            nearest[j] += m * (cf - nearest[j])
+            best[j] = d if d < b else b
     changed = 0
     for j in range(n):
-        if labels[j] != new[j]:
-            changed += 1
-            labels[j] = new[j]
+        lab = np.int64(nearest[j])
+        changed += labels[j] != lab
+        labels[j] = lab
     return changed
+
+
+@njit(fastmath=FASTMATH)
+def cluster_sums(xs, nearest, sums, counts):  # pragma: no cover - compiled
+    """Point count and coordinate sums of each cluster, one vectorised pass per cluster.
+
+    Parameters
+    ----------
+    xs : ndarray, shape (3, N)
+        Points, one row per coordinate, input units.
+    nearest : ndarray, shape (N,)
+        Cluster of each point, as a double (:func:`assign`'s scratch).
+    sums : ndarray, shape (k, 3)
+        Output: sum of the coordinates of each cluster's points, input units.
+    counts : ndarray, shape (k,)
+        Output: number of points of each cluster.
+    """
+    n = xs.shape[1]
+    # A mask per cluster instead of a scatter by label: k unit-stride passes that vectorise beat one pass
+    # whose stores depend on the label of each point.
+    for c in range(sums.shape[0]):
+        cf = float(c)
+        cnt = a0 = a1 = a2 = 0.0
+        for j in range(n):
+            m = 1.0 if nearest[j] == cf else 0.0
+            cnt += m
+            a0 += m * xs[0, j]
+            a1 += m * xs[1, j]
+            a2 += m * xs[2, j]
+        counts[c], sums[c, 0], sums[c, 1], sums[c, 2] = cnt, a0, a1, a2
 
 
 @njit(cache=True)
@@ -628,21 +717,15 @@ def lloyd(x, xs, centers, max_iter, labels):  # pragma: no cover - compiled
         tol += x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1] + x[i, 2] * x[i, 2]
     tol *= 1e-4 / (3.0 * n)
     best = np.empty(n)
+    nearest = np.empty(n)
     sums = np.empty((k, 3))
     counts = np.empty(k)
     n_iter = 0
     for _it in range(max_iter):
         n_iter += 1
-        if assign(xs, centers, labels, best) == 0:
+        if assign(xs, centers, labels, best, nearest) == 0:
             return n_iter
-        sums[:, :] = 0.0
-        counts[:] = 0.0
-        for i in range(n):
-            c = labels[i]
-            counts[c] += 1.0
-            sums[c, 0] += x[i, 0]
-            sums[c, 1] += x[i, 1]
-            sums[c, 2] += x[i, 2]
+        cluster_sums(xs, nearest, sums, counts)
         shift = 0.0
         for c in range(k):
             if counts[c] > 0:  # an empty cluster keeps its centre
@@ -653,7 +736,7 @@ def lloyd(x, xs, centers, max_iter, labels):  # pragma: no cover - compiled
         if shift <= tol:
             break
     # Labels consistent with the final centres.
-    assign(xs, centers, labels, best)
+    assign(xs, centers, labels, best, nearest)
     return n_iter
 
 
