@@ -1,12 +1,19 @@
 """Start strategies of the cold K sweep (K = 2..5): speed vs scikit-learn and BIC vs scikit-learn's best.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/eval_gmm_starts.py [--cases 48] [--timing-seeds 5]
-[--only NAME ...] [--lead-check]``.
+[--only NAME ...] [--lead-check] [--precision]``.
 Threads are pinned to one before numpy is imported. Points: bench_mapper.py's radar scan of its random
 surface (seed s, scan index s % 80). Quality: BIC of the sweep's best vs the best of scikit-learn's
 ``GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1, random_state 0)`` sweep, in % (negative = ours
 better), over ``--cases`` seeds at 1k and at 5k points. Speed: per seed, the median over ``--repeats`` of
 each strategy and of scikit-learn, timed in the same run; the table gives the median ratio over seeds.
+``default sweep`` is ``fit_gmm_bic`` itself (both starts, the points prepared once for all fits).
+
+``--precision`` compares the default sweep with float32 EM iterations (``precision="auto"``) against the
+same sweep in float64 on every case: BIC of each vs scikit-learn's, how often the chosen K differs, the
+speed of each vs scikit-learn, and the float32 error of the quantity the stopping test compares with
+``tol`` (the change of the mean log-likelihood per point between the last two iterations of converged
+fits).
 """
 
 from __future__ import annotations
@@ -31,7 +38,8 @@ sys.path[:0] = [str(_HERE), str(_HERE.parent / "test" / "core")]
 from bench_mapper import Surface, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
-from terrain_mapping.core.gmm import GmmError, _split_component, fit_gmm  # noqa: E402
+from terrain_mapping.core import gmm_kernels_f32  # noqa: E402
+from terrain_mapping.core.gmm import GmmError, _Points, _split_component, fit_gmm, fit_gmm_bic  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
 
@@ -168,6 +176,7 @@ def s_split_all_km_race(pts, k, prev):
 
 
 STRATEGIES = {
+    "default sweep": None,
     "single (k-means)": s_single,
     "both (current)": s_both,
     "(a) split only": s_split_only,
@@ -213,6 +222,60 @@ def lead_check(cases: int) -> None:
                   f"EM iterations saved {saved / total * 100:4.1f} %")
 
 
+def _float32_change_error(pts: np.ndarray, k: int) -> float:
+    """|float32 - float64| of the last change of the mean log-likelihood of a converged float64 fit."""
+    p = _Points(pts)
+
+    def mean_ll32(model) -> float:
+        w, mu, cov, tr = model.weights.copy(), model.means - p.origin, model.covariances.copy(), np.empty(1)
+        gmm_kernels_f32.em(p.xs32, w, mu, cov, 0.0, 1, 1e-6, tr)
+        return float(tr[0])
+
+    last = fit_gmm(pts, k, precision="float64")
+    before = fit_gmm(pts, k, max_iter=max(last.n_iter - 1, 1), tol=0.0, precision="float64")
+    d64 = last.mean_log_likelihood(pts) - before.mean_log_likelihood(pts)
+    return abs(mean_ll32(last) - mean_ll32(before) - d64)
+
+
+def precision_check(cases: int, timing_seeds: int, repeats: int) -> None:
+    print(f"default sweep, float32 EM (auto) vs float64 EM, {cases} cases per size; BIC in % of sklearn's "
+          f"(negative = better), speed = median over {timing_seeds} scan seeds of median-of-{repeats}")
+    for n in (1000, 5000):
+        d32, d64, ratio32, ratio64, k_changed, errs = [], [], [], [], 0, []
+        for case in range(cases):
+            family, seed = FAMILIES[case % 3], case // 3
+            pts = points(family, seed, n)
+            timed = family == "scan" and seed < timing_seeds
+            t_sk, t32, t64 = [], [], []
+            for _ in range(repeats if timed else 1):
+                t0 = time.perf_counter()
+                ref = sklearn_best(pts)
+                t1 = time.perf_counter()
+                m32 = fit_gmm_bic(pts)
+                t2 = time.perf_counter()
+                m64 = fit_gmm_bic(pts, precision="float64")
+                t3 = time.perf_counter()
+                t_sk.append(t1 - t0)
+                t32.append(t2 - t1)
+                t64.append(t3 - t2)
+            d32.append((m32.bic - ref) / abs(ref) * 100.0)
+            d64.append((m64.bic - ref) / abs(ref) * 100.0)
+            k_changed += m32.n_components != m64.n_components
+            if timed:
+                ratio32.append(statistics.median(t_sk) / statistics.median(t32))
+                ratio64.append(statistics.median(t_sk) / statistics.median(t64))
+            errs += [_float32_change_error(pts, k) for k in (2, 3, 5)]
+        a32, a64, e = np.array(d32), np.array(d64), np.array(errs)
+        diff = np.abs(a32 - a64)
+        print(f"  n={n:5d}  float32: {statistics.median(ratio32):5.1f}x, BIC mean {a32.mean():+.3f} % "
+              f"worst {a32.max():+.3f} % | float64: {statistics.median(ratio64):5.1f}x, BIC mean "
+              f"{a64.mean():+.3f} % worst {a64.max():+.3f} %")
+        print(f"           float32 vs float64: chosen K differs in {k_changed}/{cases}, |BIC difference| "
+              f"median {np.median(diff):.4f} % max {diff.max():.4f} %; float32 error of the stopping "
+              f"test's change over {e.size} fits: median {np.median(e):.1e}, max {e.max():.1e} "
+              f"(tol {gmm_kernels_f32.TOL_MIN:g})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", type=int, default=48)
@@ -220,9 +283,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--only", nargs="*", default=None, help="strategy names (substrings) to run")
     ap.add_argument("--lead-check", action="store_true", help="only the early-lead analysis")
+    ap.add_argument("--precision", action="store_true",
+                    help="only float32 vs float64 EM iterations of the default sweep")
     args = ap.parse_args()
     if args.lead_check:
         lead_check(args.cases)
+        return
+    if args.precision:
+        fit_gmm_bic(np.random.default_rng(0).normal(size=(100, 3)))  # compile / load the numba cache
+        precision_check(args.cases, args.timing_seeds, args.repeats)
         return
     strategies = {k: v for k, v in STRATEGIES.items() if not args.only or any(o in k for o in args.only)}
     fit_gmm(np.random.default_rng(0).normal(size=(100, 3)), 2)  # compile / load the numba cache
@@ -243,7 +312,7 @@ def main() -> None:
                 for name, start in strategies.items():
                     t0 = time.perf_counter()
                     try:
-                        bic = _sweep(pts, start)
+                        bic = fit_gmm_bic(pts).bic if start is None else _sweep(pts, start)
                     except GmmError:
                         bic = math.inf
                     ours_t[name].append(time.perf_counter() - t0)

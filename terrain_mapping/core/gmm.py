@@ -367,6 +367,8 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
     also takes bare (weights, means, covariances) in input units."""
     if precision not in EM_PRECISIONS:
         raise GmmError(f"precision must be one of {', '.join(EM_PRECISIONS)}; got {precision!r}")
+    # Fixed scalar types: the kernels are compiled (and cached, see .warmup) for exactly these.
+    tol, max_iter, reg_covar = float(tol), int(max_iter), float(reg_covar)
     if k < 1 or p.n < k:
         raise InsufficientPointsError(f"a {k}-component GMM needs at least {max(k, 1)} points; got {p.n}")
     weights, means, covs = np.empty(k), np.empty((k, 3)), np.empty((k, 3, 3))

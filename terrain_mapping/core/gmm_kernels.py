@@ -28,7 +28,7 @@ Kernels:
 - :func:`em`: EM iterations from a starting (weights, means, covariances), updated in place (float64;
   :mod:`.gmm_kernels_f32` has the float32 iteration :mod:`.gmm` uses at the paper's ``tol``).
 - :func:`kmeanspp`: greedy k-means++ centres (k, 3) from ``x`` (N, 3) and uniform random numbers.
-- :func:`assign`: nearest centre of each point of ``xs`` (3, N), branch-free so it vectorises.
+- :func:`assign`: nearest centre of each point, branch-free so it vectorises.
 - :func:`cluster_sums`: per-cluster counts and coordinate sums of labelled points.
 - :func:`lloyd`: Lloyd iterations on centres (k, 3), labels (N,) in place.
 - :func:`params_from_labels`: the M-step of one-hot responsibilities (hard labels (N,)).
@@ -609,13 +609,13 @@ def kmeanspp(x, k, u):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def assign(xs, centers, labels, best, nearest):  # pragma: no cover - compiled
+def assign(x0, x1, x2, centers, labels, best, nearest):  # pragma: no cover - compiled
     """Nearest centre of each point (lowest index on ties).
 
     Parameters
     ----------
-    xs : ndarray, shape (3, N)
-        Points, one row per coordinate, input units.
+    x0, x1, x2 : ndarray, shape (N,)
+        x, y and z of the points (rows of ``xs``, contiguous), input units.
     centers : ndarray, shape (k, 3)
         Centres, input units.
     labels : ndarray of int64, shape (N,)
@@ -623,27 +623,27 @@ def assign(xs, centers, labels, best, nearest):  # pragma: no cover - compiled
     best : ndarray, shape (N,)
         Output: squared distance to the nearest centre, squared input units.
     nearest : ndarray, shape (N,)
-        Scratch: the running nearest centre of each point, as a double.
+        Output: the new labels as doubles (what :func:`cluster_sums` reads).
 
     Returns
     -------
     int
         How many labels changed.
     """
-    n, k = xs.shape[1], centers.shape[0]
+    n = x0.shape[0]
     c0, c1, c2 = centers[0, 0], centers[0, 1], centers[0, 2]
     for j in range(n):
-        d0, d1, d2 = xs[0, j] - c0, xs[1, j] - c1, xs[2, j] - c2
+        d0, d1, d2 = x0[j] - c0, x1[j] - c1, x2[j] - c2
         best[j] = d0 * d0 + d1 * d1 + d2 * d2
         nearest[j] = 0.0
-    for c in range(1, k):
+    for c in range(1, centers.shape[0]):
         c0, c1, c2 = centers[c, 0], centers[c, 1], centers[c, 2]
         cf = float(c)
         # No branch and no conditional store, so the loop vectorises: the distance through a select
         # (a min instruction), the label as l + m (c - l) with m in {0, 1}, exact for small integers.
         # Written as "if closer: store" or as a select on the label, it compiles to masked stores.
         for j in range(n):
-            d0, d1, d2 = xs[0, j] - c0, xs[1, j] - c1, xs[2, j] - c2
+            d0, d1, d2 = x0[j] - c0, x1[j] - c1, x2[j] - c2
             d = d0 * d0 + d1 * d1 + d2 * d2
             b = best[j]
             m = 1.0 if d < b else 0.0
@@ -657,34 +657,36 @@ def assign(xs, centers, labels, best, nearest):  # pragma: no cover - compiled
     return changed
 
 
-@njit(fastmath=FASTMATH)
-def cluster_sums(xs, nearest, sums, counts):  # pragma: no cover - compiled
-    """Point count and coordinate sums of each cluster, one vectorised pass per cluster.
+@njit(cache=True, fastmath=FASTMATH)
+def cluster_sums(x0, x1, x2, nearest, sums, counts):  # pragma: no cover - compiled
+    """Add each cluster's point count and coordinate sums to ``counts`` and ``sums``.
 
     Parameters
     ----------
-    xs : ndarray, shape (3, N)
-        Points, one row per coordinate, input units.
+    x0, x1, x2 : ndarray, shape (N,)
+        x, y and z of the points, input units.
     nearest : ndarray, shape (N,)
-        Cluster of each point, as a double (:func:`assign`'s scratch).
+        Cluster of each point, as a double (:func:`assign`'s output).
     sums : ndarray, shape (k, 3)
-        Output: sum of the coordinates of each cluster's points, input units.
+        Added to: sum of the coordinates of each cluster's points, input units.
     counts : ndarray, shape (k,)
-        Output: number of points of each cluster.
+        Added to: number of points of each cluster.
     """
-    n = xs.shape[1]
     # A mask per cluster instead of a scatter by label: k unit-stride passes that vectorise beat one pass
     # whose stores depend on the label of each point.
     for c in range(sums.shape[0]):
         cf = float(c)
         cnt = a0 = a1 = a2 = 0.0
-        for j in range(n):
+        for j in range(x0.shape[0]):
             m = 1.0 if nearest[j] == cf else 0.0
             cnt += m
-            a0 += m * xs[0, j]
-            a1 += m * xs[1, j]
-            a2 += m * xs[2, j]
-        counts[c], sums[c, 0], sums[c, 1], sums[c, 2] = cnt, a0, a1, a2
+            a0 += m * x0[j]
+            a1 += m * x1[j]
+            a2 += m * x2[j]
+        counts[c] += cnt
+        sums[c, 0] += a0
+        sums[c, 1] += a1
+        sums[c, 2] += a2
 
 
 @njit(cache=True)
@@ -721,11 +723,14 @@ def lloyd(x, xs, centers, max_iter, labels):  # pragma: no cover - compiled
     sums = np.empty((k, 3))
     counts = np.empty(k)
     n_iter = 0
+    x0, x1, x2 = xs[0], xs[1], xs[2]
     for _it in range(max_iter):
         n_iter += 1
-        if assign(xs, centers, labels, best, nearest) == 0:
+        if assign(x0, x1, x2, centers, labels, best, nearest) == 0:
             return n_iter
-        cluster_sums(xs, nearest, sums, counts)
+        sums[:, :] = 0.0
+        counts[:] = 0.0
+        cluster_sums(x0, x1, x2, nearest, sums, counts)
         shift = 0.0
         for c in range(k):
             if counts[c] > 0:  # an empty cluster keeps its centre
@@ -736,7 +741,7 @@ def lloyd(x, xs, centers, max_iter, labels):  # pragma: no cover - compiled
         if shift <= tol:
             break
     # Labels consistent with the final centres.
-    assign(xs, centers, labels, best, nearest)
+    assign(x0, x1, x2, centers, labels, best, nearest)
     return n_iter
 
 

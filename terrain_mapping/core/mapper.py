@@ -16,6 +16,9 @@ Per scan (paper §2.1, DESIGN §7):
    previous model exists) the sweep starts cold from k-means, so a poor optimum cannot persist.
    Methods ``averaging`` and ``kmeans`` are the Table 9 baselines (:mod:`terrain_mapping.core.baselines`).
 
+Construction loads the GMM kernels (:func:`terrain_mapping.core.warmup.warm_up`, once per process) for
+the methods that use them, so the first scan costs what the others do.
+
 A scan without enough window points for a model (fewer than ``max(min_fit_points, k_min)``), an empty
 scan, or a baseline method is a valid scan; its statistics use the sentinels of
 :mod:`terrain_mapping.core.scan_stats`.
@@ -46,6 +49,7 @@ from terrain_mapping.core.nested import NestedConfig, NestedResult, refine_neste
 from terrain_mapping.core.point_filter import CellLookup, FilteredScan, FractionalLookup, PointFilter
 from terrain_mapping.core.post_projection import PostProjection
 from terrain_mapping.core.scan_stats import ScanStats
+from terrain_mapping.core.warmup import warm_up
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
 
@@ -198,6 +202,9 @@ class TerrainMapper:
         self._scans_since_cold = 0
         self._nested_cfg = self.config.nested_config()
         self._last_nested: NestedResult | None = None
+        if self.config.method in ("gmm", "kmeans"):
+            # The numba kernels load (or, without a cache, compile) now rather than in the first scan.
+            warm_up()
 
     @property
     def last_nested(self) -> NestedResult | None:
