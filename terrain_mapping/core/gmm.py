@@ -20,14 +20,13 @@ invariant to that translation, so the BIC equals the BIC on the original points.
 Speed: one EM iteration is a single fused pass over the points (E-step and the sufficient statistics of
 the M-step together, hand-written 3x3 Cholesky), compiled with numba in :mod:`.gmm_kernels`. The
 statistics are accumulated around each component's previous mean, which keeps the one-pass covariance
-free of cancellation. With ``precision="auto"`` (the default) and ``tol >= 1e-4`` the iterations run in
-float32 (:mod:`.gmm_kernels_f32`: eight points per SIMD instruction instead of four; the stopping test
-keeps scikit-learn's meaning because the float32 change of the mean log-likelihood is within 1.5 % of
-``tol`` of the float64 one); the returned model is scored in float64, so its ``bic`` is exact for its
-parameters. A fit whose
-float32 iteration loses a covariance's positive definiteness (degenerate points) is run again in
-float64. ``precision="float64"`` runs every iteration in float64. A sweep validates, centres and
-converts the points once for all its fits.
+free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 1,000
+points the iterations run in float32 (:mod:`.gmm_kernels_f32`: eight points per SIMD instruction
+instead of four; the stopping test keeps scikit-learn's meaning because the float32 change of the mean
+log-likelihood is within 1.5 % of ``tol`` of the float64 one); the returned model is scored in
+float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
+positive definiteness (degenerate points) is run again in float64. ``precision="float64"`` runs every
+iteration in float64. A sweep validates, centres and converts the points once for all its fits.
 
 Degenerate input: a K with fewer points than components is skipped by the sweep; if no K of the range is
 possible :class:`InsufficientPointsError` is raised. Duplicate and collinear points are fine
@@ -42,7 +41,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import Literal, NamedTuple, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,6 +55,7 @@ __all__ = [
     "GmmError",
     "InsufficientPointsError",
     "GaussianMixtureModel",
+    "PointScores",
     "GmmSweep",
     "fit_gmm",
     "fit_gmm_sweep",
@@ -69,9 +69,9 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3), covariances (K, 3, 3))
 
-#: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4``
-#: (:data:`.gmm_kernels_f32.TOL_MIN`), float64 otherwise; ``float64`` = always float64. Scoring (BIC,
-#: responsibilities, γ_max) is float64 either way.
+#: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4`` and N >= 1000
+#: (:data:`.gmm_kernels_f32.TOL_MIN`, :data:`.gmm_kernels_f32.N_MIN`), float64 otherwise; ``float64`` =
+#: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
 
@@ -119,6 +119,17 @@ class _Points:
         if self._xs32 is None:
             self._xs32 = self.xs.astype(np.float32)
         return self._xs32
+
+
+class PointScores(NamedTuple):
+    """Per-point results of one scoring pass (:meth:`GaussianMixtureModel.scores`)."""
+
+    log_density: FloatArray
+    """``log p(x_i)``, shape (N,), natural log per cubic input unit."""
+    gamma_max: FloatArray
+    """``max_k γ_k(x_i)``, shape (N,)."""
+    labels: NDArray[np.int64]
+    """Argmax component, shape (N,) (lowest index on ties)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,17 +214,18 @@ class GaussianMixtureModel:
         u[:, 0, 2], u[:, 1, 2], u[:, 2, 2] = pc[:, 3], pc[:, 4], pc[:, 5]
         return u
 
-    def _score(self, points: object) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    def scores(self, points: object) -> PointScores:
+        """:meth:`score_samples`, :meth:`gamma_max` and :meth:`predict` of ``points`` (N, 3) in one pass."""
         x = _as_points(points)
         n = x.shape[0]
         mx, ssum, labels = np.empty(n), np.empty(n), np.empty(n, dtype=np.int64)
         gmm_kernels.score(np.ascontiguousarray(x.T), self.weights, self.means,
                           *self._factors, mx, ssum, labels)
-        return mx + np.log(ssum), 1.0 / ssum, labels
+        return PointScores(mx + np.log(ssum), 1.0 / ssum, labels)
 
     def score_samples(self, points: object) -> FloatArray:
         """Log-density ``log p(x)`` of each point, shape (N,), natural log, per cubic input unit."""
-        return self._score(points)[0]
+        return self.scores(points).log_density
 
     def _total_log_likelihood(self, points: object) -> tuple[float, int]:
         x = _as_points(points)
@@ -250,11 +262,11 @@ class GaussianMixtureModel:
 
     def gamma_max(self, points: object) -> FloatArray:
         """Maximum posterior responsibility ``max_k γ_k(x_i)`` per point, shape (N,), in [1/K, 1]."""
-        return self._score(points)[1]
+        return self.scores(points).gamma_max
 
     def predict(self, points: object) -> NDArray[np.int64]:
         """Hard assignment (argmax responsibility, lowest index on ties), shape (N,)."""
-        return self._score(points)[2]
+        return self.scores(points).labels
 
 
 @dataclass(frozen=True, eq=False)
@@ -385,7 +397,7 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
         gmm_kernels.params_from_labels(p.xc, labels, reg_covar, weights, means, covs)
     trace = np.empty(max_iter)
     pc, logdet = np.empty((k, 6)), np.empty(k)
-    single = precision == "auto" and tol >= gmm_kernels_f32.TOL_MIN
+    single = precision == "auto" and tol >= gmm_kernels_f32.TOL_MIN and p.n >= gmm_kernels_f32.N_MIN
     if single:
         start = weights.copy(), means.copy(), covs.copy()
         n_iter, converged, ok = gmm_kernels_f32.em(p.xs32, weights, means, covs, tol, max_iter, reg_covar,

@@ -3,9 +3,10 @@
 The E-step and the M-step's moments run in float32, eight points per AVX2 instruction instead of four,
 with float64 wherever precision is kept: the mixture parameters, the Cholesky factors, the M-step, and
 the sums across blocks of the moments and of the log-likelihood. :mod:`.gmm` uses it when ``tol`` is
-at least :data:`TOL_MIN` and scores the final model in float64 (:func:`.gmm_kernels.log_likelihood`),
-so the reported BIC is exact for the parameters found; where float32 loses a covariance's positive
-definiteness (degenerate points) it runs the float64 kernel instead.
+at least :data:`TOL_MIN` and there are at least :data:`N_MIN` points, and scores the final model in
+float64 (:func:`.gmm_kernels.log_likelihood`), so the reported BIC is exact for the parameters found;
+where float32 loses a covariance's positive definiteness (degenerate points) it runs the float64
+kernel instead.
 
 Why float32 is enough here. Every term is rounded to about 6e-8 relative: the responsibilities (an
 M-step from slightly perturbed responsibilities loses only a second-order amount of expected
@@ -32,12 +33,17 @@ from numba.extending import intrinsic
 
 from terrain_mapping.core.gmm_kernels import FASTMATH, LOG_2PI_3, chol_factors, m_step
 
-__all__ = ["BLOCK", "TOL_MIN", "em", "exp_nonpositive"]
+__all__ = ["BLOCK", "N_MIN", "TOL_MIN", "em", "exp_nonpositive"]
 
 #: Smallest ``tol`` the float32 iteration serves (the paper's): the float32 error of the change EM
 #: compares with ``tol`` is at most 1.5 % of it (module docstring), so the test stops where the float64
 #: one would. Smaller tolerances (e.g. tests of EM's monotonicity at 1e-8) run in float64.
 TOL_MIN = 1e-4
+#: Fewest points the float32 iteration is used on. Below, a float64 iteration costs at most ~25 us
+#: (K = 5) and a sweep is mostly fixed costs, while EM on a few hundred points is the most sensitive to
+#: rounding: on the demo's ~200-point windows float32 ended 4 of 100 scans at another local optimum
+#: (BIC within 0.15 %, same K, same updates).
+N_MIN = 1000
 BLOCK = 1024  # points per block: the (K, BLOCK) float32 scratch is 4 KB per component, in L1 up to K = 7
 
 _F = np.float32

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
+from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep, n_parameters
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
 
@@ -106,10 +106,13 @@ class NestedResult:
         return tuple(sorted(self.subs))
 
 
-def component_statistics(model: GaussianMixtureModel, points: NDArray[np.float64]
+def component_statistics(model: GaussianMixtureModel, points: NDArray[np.float64], *,
+                         labels: NDArray[np.int64] | None = None
                          ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64],
                                     NDArray[np.int64]]:
     """Per-component σ_z (model), z range and count of the hard-assigned points, and the labels.
+
+    ``labels`` : the model's hard assignment of ``points`` if already known (``model.predict(points)``).
 
     Returns
     -------
@@ -118,7 +121,7 @@ def component_statistics(model: GaussianMixtureModel, points: NDArray[np.float64
     counts : ndarray, shape (K,)
     labels : ndarray, shape (N,)
     """
-    labels = model.predict(points)
+    labels = model.predict(points) if labels is None else labels
     k = model.n_components
     sigma_z = np.sqrt(model.covariances[:, 2, 2])
     counts = np.bincount(labels, minlength=k)
@@ -194,8 +197,9 @@ def refine_nested(
     cfg = config or NestedConfig()
     x = np.ascontiguousarray(points, dtype=np.float64)
     bic_g = float(model.bic_on(x)) if bic_global is None else float(bic_global)
-    gamma_g = float(model.gamma_max(x).mean())
-    sigma_z, z_range, counts, labels = component_statistics(model, x)
+    scores = model.scores(x)  # γ_max and labels in one pass
+    gamma_g = float(scores.gamma_max.mean())
+    sigma_z, z_range, counts, labels = component_statistics(model, x, labels=scores.labels)
     subs: dict[int, GaussianMixtureModel] = {}
     for k in range(model.n_components):
         if not component_qualifies(float(sigma_z[k]), float(z_range[k]), int(counts[k]), config=cfg):
@@ -214,8 +218,9 @@ def refine_nested(
                             k_global=model.n_components, k_final=model.n_components, bic_global=bic_g,
                             bic_final=bic_g, gamma_mean_global=gamma_g, gamma_mean_nested=gamma_g)
     candidate = _splice(model, subs)
-    bic_n = candidate.bic_on(x)
-    gamma_n = float(candidate.gamma_max(x).mean())
+    cand = candidate.scores(x)  # its BIC and γ_max in one pass
+    bic_n = float(-2.0 * cand.log_density.sum() + n_parameters(candidate.n_components) * math.log(x.shape[0]))
+    gamma_n = float(cand.gamma_max.mean())
     adopted = bool(math.isfinite(bic_n) and bic_n < bic_g - cfg.bic_improvement and gamma_n > gamma_g)
     candidate = dataclasses.replace(candidate, bic=bic_n, n_points=x.shape[0])
     return NestedResult(
