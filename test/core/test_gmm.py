@@ -11,10 +11,12 @@ from scipy.stats import multivariate_normal
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
+from terrain_mapping.core import gmm_kernels_f32
 from terrain_mapping.core.gmm import (
     GaussianMixtureModel,
     GmmError,
     InsufficientPointsError,
+    _Points,
     fit_gmm,
     fit_gmm_bic,
     fit_gmm_sweep,
@@ -191,3 +193,46 @@ def test_kmeans_separates_well_separated_blobs() -> None:
     assert sorted(np.bincount(labels).tolist()) == [200, 200, 200]
     for c in range(3):
         np.testing.assert_allclose(centres[c], pts[labels == c].mean(axis=0))
+
+
+def test_float32_iterations_reach_the_float64_fit_at_the_papers_tol() -> None:
+    pts = terrain(10, n=3000)
+    for k in (2, 5):
+        single, double = fit_gmm(pts, k), fit_gmm(pts, k, precision="float64")
+        assert not np.array_equal(single.means, double.means)  # the float32 iteration did run
+        assert single.bic == pytest.approx(double.bic, rel=1e-6)
+        assert single.bic == pytest.approx(single.bic_on(pts), rel=1e-12)  # scored in float64
+        np.testing.assert_allclose(single.means, double.means, rtol=1e-5)
+
+
+def test_a_float32_fit_that_loses_positive_definiteness_runs_again_in_float64() -> None:
+    t = np.linspace(0.0, 1.0, 3000)
+    pts = np.c_[20000.0 + 3000.0 * t, -9000.0 + 1000.0 * t, 800.0 + 50.0 * t]
+    start = fit_gmm(pts, 3, max_iter=1, precision="float64")
+    p = _Points(pts)
+    w, mu, cov = start.weights.copy(), start.means - p.origin, start.covariances.copy()
+    _, _, ok = gmm_kernels_f32.em(p.xs32, w, mu, cov, 1e-4, 100, 1e-6, np.empty(100))
+    assert not ok  # collinear points: float32 moments are not positive definite
+    single, double = fit_gmm(pts, 3), fit_gmm(pts, 3, precision="float64")
+    assert single.bic == double.bic and np.all(np.linalg.eigvalsh(single.covariances) > 0.0)
+
+
+def test_small_point_sets_and_tight_tolerances_keep_float64_iterations() -> None:
+    small, large = terrain(11, n=gmm_kernels_f32.N_MIN - 1), terrain(11, n=3000)
+    assert fit_gmm(small, 3).bic == fit_gmm(small, 3, precision="float64").bic
+    assert fit_gmm(large, 3, tol=1e-5).bic == fit_gmm(large, 3, tol=1e-5, precision="float64").bic
+
+
+def test_an_unknown_precision_is_refused_with_the_allowed_ones() -> None:
+    with pytest.raises(GmmError, match="auto, float64"):
+        fit_gmm(terrain(0), 2, precision="half")  # type: ignore[arg-type]
+
+
+def test_one_scoring_pass_gives_log_density_gamma_max_and_labels() -> None:
+    pts = terrain(12)
+    model = fit_gmm(pts, 3)
+    scores = model.scores(pts)
+    np.testing.assert_array_equal(scores.log_density, model.score_samples(pts))
+    np.testing.assert_array_equal(scores.gamma_max, model.gamma_max(pts))
+    np.testing.assert_array_equal(scores.labels, model.predict(pts))
+    assert scores.log_density.sum() == pytest.approx(model.log_likelihood(pts), rel=1e-12)
