@@ -11,8 +11,9 @@ first call still loads every kernel, about 0.7 s. So:
 - :class:`terrain_mapping.core.mapper.TerrainMapper` calls :func:`warm_up` when it is built, so a node,
   the graph runner and the pure loop load the kernels at start, before they take their first scan.
 
-:func:`warm_up` fits a small synthetic window through the same code paths as a scan (the sweep's float32
-EM with its k-means and split starts, the float64 EM, scoring, responsibilities, the k-means baseline),
+:func:`warm_up` fits a synthetic window through the same code paths as a scan (the sweep's float32 EM
+with its k-means and split starts, the float64 EM of small point sets, scoring, responsibilities, the
+k-means baseline),
 so the argument types, and hence the compiled signatures, are the ones a scan uses. It runs once per
 process.
 """
@@ -49,7 +50,7 @@ ENTRY_KERNELS = (
 )
 
 
-def _synthetic_window(n: int = 600, seed: int = 0) -> np.ndarray:
+def _synthetic_window(n: int, seed: int = 0) -> np.ndarray:
     """Terrain-like points, shape (n, 3), map frame metres: two slopes at a few kilometres' offset."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(2000.0, 6000.0, n)
@@ -68,13 +69,13 @@ def warm_up() -> float:
         Seconds the first call took (later calls return the same number at once).
     """
     t0 = time.perf_counter()
-    pts = _synthetic_window()
+    pts = _synthetic_window(gmm_kernels_f32.N_MIN + 200)
     sweep = fit_gmm_sweep(pts, 2, 3)  # float32 EM, k-means and split starts, float64 BIC
     model = sweep.best
     model.gamma_max(pts)  # score
     model.responsibilities(pts[:10])  # log_prob
     model.bic_on(pts)  # log_likelihood
-    fit_gmm(pts, 2, tol=1e-8, max_iter=3)  # the float64 EM (small tol, or a float32 fit that failed)
+    fit_gmm(pts[:300], 2)  # the float64 EM (fewer points, a smaller tol, or a float32 fit that failed)
     kmeans(pts, 3)  # the k-means baseline
     seconds = time.perf_counter() - t0
     logger.debug("GMM kernels ready in %.2f s", seconds)

@@ -28,8 +28,8 @@ def test_scans_after_the_warm_up_need_no_new_kernel_signature() -> None:
     before = {name: len(d.signatures) for name, d in dispatchers().items()}
     for method in ("gmm", "kmeans"):
         mapper = TerrainMapper(preload(), lookup, MapperConfig(method=method, cold_start_every=2))
-        for k in range(4):
-            mapper.process_scan(k, scan(k, change=30.0))
+        for k in range(4):  # windows of ~400 to ~1,600 points: float64 and float32 iterations
+            mapper.process_scan(k, scan(k, n=500, change=30.0))
     after = {name: len(d.signatures) for name, d in dispatchers().items()}
     assert after == before
 
