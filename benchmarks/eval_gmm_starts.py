@@ -38,7 +38,7 @@ sys.path[:0] = [str(_HERE), str(_HERE.parent / "test" / "core")]
 from bench_mapper import Surface, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
-from terrain_mapping.core import gmm_kernels_f32  # noqa: E402
+from terrain_mapping.core import gmm_kernels  # noqa: E402
 from terrain_mapping.core.gmm import GmmError, _Points, _split_component, fit_gmm, fit_gmm_bic  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
@@ -228,7 +228,7 @@ def _float32_change_error(pts: np.ndarray, k: int) -> float:
 
     def mean_ll32(model) -> float:
         w, mu, cov, tr = model.weights.copy(), model.means - p.origin, model.covariances.copy(), np.empty(1)
-        gmm_kernels_f32.em(p.xs32, w, mu, cov, 0.0, 1, 1e-6, tr)
+        gmm_kernels.em_f32(p.xs32, w, mu, cov, 0.0, 1, 1e-6, tr)
         return float(tr[0])
 
     last = fit_gmm(pts, k, precision="float64")
@@ -273,7 +273,7 @@ def precision_check(cases: int, timing_seeds: int, repeats: int) -> None:
         print(f"           float32 vs float64: chosen K differs in {k_changed}/{cases}, |BIC difference| "
               f"median {np.median(diff):.4f} % max {diff.max():.4f} %; float32 error of the stopping "
               f"test's change over {e.size} fits: median {np.median(e):.1e}, max {e.max():.1e} "
-              f"(tol {gmm_kernels_f32.TOL_MIN:g})")
+              f"(tol {gmm_kernels.F32_TOL_MIN:g})")
 
 
 def main() -> None:

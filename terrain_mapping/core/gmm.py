@@ -21,7 +21,7 @@ Speed: one EM iteration is a single fused pass over the points (E-step and the s
 the M-step together, hand-written 3x3 Cholesky), compiled with numba in :mod:`.gmm_kernels`. The
 statistics are accumulated around each component's previous mean, which keeps the one-pass covariance
 free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 1,000
-points the iterations run in float32 (:mod:`.gmm_kernels_f32`: eight points per SIMD instruction
+points the iterations run in float32 (:func:`.gmm_kernels.em_f32`: eight points per SIMD instruction
 instead of four; the stopping test keeps scikit-learn's meaning because the float32 change of the mean
 log-likelihood is within 1.5 % of ``tol`` of the float64 one); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
@@ -46,7 +46,7 @@ from typing import Literal, NamedTuple, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core import gmm_kernels, gmm_kernels_f32
+from terrain_mapping.core import gmm_kernels, kmeans_kernels
 from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
@@ -70,7 +70,7 @@ FloatArray = NDArray[np.float64]
 _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3), covariances (K, 3, 3))
 
 #: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4`` and N >= 1000
-#: (:data:`.gmm_kernels_f32.TOL_MIN`, :data:`.gmm_kernels_f32.N_MIN`), float64 otherwise; ``float64`` =
+#: (:data:`.gmm_kernels.F32_TOL_MIN`, :data:`.gmm_kernels.F32_N_MIN`), float64 otherwise; ``float64`` =
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
@@ -318,15 +318,15 @@ def kmeans(points: object, n_clusters: int, *, seed: int = 0, max_iter: int = 10
 
 @functools.lru_cache(maxsize=256)
 def _kmeanspp_uniforms(seed: int, k: int) -> FloatArray:
-    """The uniform numbers of :func:`.gmm_kernels.kmeanspp` for (seed, k), drawn once per process (making
+    """The uniform numbers of :func:`.kmeans_kernels.kmeanspp` for (seed, k), drawn once per process (making
     the generator costs more than a small k-means). Shared: read them, never write them."""
     return np.random.default_rng([seed, k]).random(1 + (k - 1) * (2 + int(math.log(k))))
 
 
 def _kmeans_centred(p: _Points, k: int, *, seed: int, max_iter: int) -> tuple[FloatArray, NDArray[np.int64]]:
-    centers = gmm_kernels.kmeanspp(p.xc, k, _kmeanspp_uniforms(seed, k))
+    centers = kmeans_kernels.kmeanspp(p.xc, k, _kmeanspp_uniforms(seed, k))
     labels = np.full(p.n, -1, dtype=np.int64)
-    gmm_kernels.lloyd(p.xc, p.xs, centers, max_iter, labels)
+    kmeans_kernels.lloyd(p.xc, p.xs, centers, max_iter, labels)
     return centers, labels
 
 
@@ -397,10 +397,10 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
         gmm_kernels.params_from_labels(p.xc, labels, reg_covar, weights, means, covs)
     trace = np.empty(max_iter)
     pc, logdet = np.empty((k, 6)), np.empty(k)
-    single = precision == "auto" and tol >= gmm_kernels_f32.TOL_MIN and p.n >= gmm_kernels_f32.N_MIN
+    single = precision == "auto" and tol >= gmm_kernels.F32_TOL_MIN and p.n >= gmm_kernels.F32_N_MIN
     if single:
         start = weights.copy(), means.copy(), covs.copy()
-        n_iter, converged, ok = gmm_kernels_f32.em(p.xs32, weights, means, covs, tol, max_iter, reg_covar,
+        n_iter, converged, ok = gmm_kernels.em_f32(p.xs32, weights, means, covs, tol, max_iter, reg_covar,
                                                    trace)
         if not (ok and gmm_kernels.chol_factors(covs, pc, logdet)):
             logger.debug("float32 EM for K=%d lost positive definiteness; running it in float64", k)

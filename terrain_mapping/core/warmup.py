@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from terrain_mapping.core import gmm_kernels, gmm_kernels_f32
+from terrain_mapping.core import gmm_kernels, kmeans_kernels
 from terrain_mapping.core.gmm import fit_gmm, fit_gmm_sweep, kmeans
 
 __all__ = ["ENTRY_KERNELS", "cache_directory", "warm_up"]
@@ -43,10 +43,10 @@ ENTRY_KERNELS = (
     gmm_kernels.score,
     gmm_kernels.log_likelihood,
     gmm_kernels.em,
-    gmm_kernels.kmeanspp,
-    gmm_kernels.lloyd,
+    gmm_kernels.em_f32,
     gmm_kernels.params_from_labels,
-    gmm_kernels_f32.em,
+    kmeans_kernels.kmeanspp,
+    kmeans_kernels.lloyd,
 )
 
 
@@ -69,7 +69,7 @@ def warm_up() -> float:
         Seconds the first call took (later calls return the same number at once).
     """
     t0 = time.perf_counter()
-    pts = _synthetic_window(gmm_kernels_f32.N_MIN + 200)
+    pts = _synthetic_window(gmm_kernels.F32_N_MIN + 200)
     sweep = fit_gmm_sweep(pts, 2, 3)  # float32 EM, k-means and split starts, float64 BIC
     model = sweep.best
     model.gamma_max(pts)  # score

@@ -11,7 +11,7 @@ from scipy.stats import multivariate_normal
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from terrain_mapping.core import gmm_kernels_f32
+from terrain_mapping.core import gmm_kernels
 from terrain_mapping.core.gmm import (
     GaussianMixtureModel,
     GmmError,
@@ -211,14 +211,14 @@ def test_a_float32_fit_that_loses_positive_definiteness_runs_again_in_float64() 
     start = fit_gmm(pts, 3, max_iter=1, precision="float64")
     p = _Points(pts)
     w, mu, cov = start.weights.copy(), start.means - p.origin, start.covariances.copy()
-    _, _, ok = gmm_kernels_f32.em(p.xs32, w, mu, cov, 1e-4, 100, 1e-6, np.empty(100))
+    _, _, ok = gmm_kernels.em_f32(p.xs32, w, mu, cov, 1e-4, 100, 1e-6, np.empty(100))
     assert not ok  # collinear points: float32 moments are not positive definite
     single, double = fit_gmm(pts, 3), fit_gmm(pts, 3, precision="float64")
     assert single.bic == double.bic and np.all(np.linalg.eigvalsh(single.covariances) > 0.0)
 
 
 def test_small_point_sets_and_tight_tolerances_keep_float64_iterations() -> None:
-    small, large = terrain(11, n=gmm_kernels_f32.N_MIN - 1), terrain(11, n=3000)
+    small, large = terrain(11, n=gmm_kernels.F32_N_MIN - 1), terrain(11, n=3000)
     assert fit_gmm(small, 3).bic == fit_gmm(small, 3, precision="float64").bic
     assert fit_gmm(large, 3, tol=1e-5).bic == fit_gmm(large, 3, tol=1e-5, precision="float64").bic
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from numba.core.registry import CPUDispatcher
 
-from terrain_mapping.core import gmm_kernels, gmm_kernels_f32, warmup
+from terrain_mapping.core import gmm_kernels, kmeans_kernels, warmup
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
 
 from .test_mapper import lookup, preload, scan
@@ -12,7 +12,7 @@ from .test_mapper import lookup, preload, scan
 
 def dispatchers() -> dict[str, CPUDispatcher]:
     """Every numba kernel of the GMM modules, by qualified name."""
-    return {f"{mod.__name__}.{name}": obj for mod in (gmm_kernels, gmm_kernels_f32)
+    return {f"{mod.__name__}.{name}": obj for mod in (gmm_kernels, kmeans_kernels)
             for name, obj in vars(mod).items() if isinstance(obj, CPUDispatcher)}
 
 
@@ -20,7 +20,7 @@ def test_warm_up_compiles_every_kernel_the_gmm_module_calls() -> None:
     warmup.warm_up()
     assert all(kernel.signatures for kernel in warmup.ENTRY_KERNELS)
     called = {kernel.py_func.__qualname__ for kernel in warmup.ENTRY_KERNELS}
-    assert {"em", "score", "log_likelihood", "lloyd"} <= called
+    assert {"em", "em_f32", "score", "log_likelihood", "lloyd"} <= called
 
 
 def test_scans_after_the_warm_up_need_no_new_kernel_signature() -> None:
@@ -46,5 +46,5 @@ def test_building_a_gmm_mapper_runs_the_warm_up_and_an_averaging_one_does_not() 
 def test_the_warmup_command_fills_the_cache_and_says_where_it_is(capsys) -> None:
     assert warmup.main([]) == 0
     cache = warmup.cache_directory()
-    assert cache is not None and any(cache.glob("gmm_kernels_f32.em-*.nbi"))
+    assert cache is not None and any(cache.glob("gmm_kernels.em_f32-*.nbi"))
     assert f"numba cache: {cache}" in capsys.readouterr().out
