@@ -1,4 +1,5 @@
-"""Mapper benchmarks in one run: per-scan time at 1k/5k/20k window points, and the K sweep vs scikit-learn.
+"""Mapper benchmarks in one run: per-scan time at 1k/5k/20k window points, the cost of one EM iteration,
+and the K sweep vs scikit-learn.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_mapper.py [--scans 60] [--repeats 5]``.
 Threads are pinned to one before numpy is imported (the targets are for one core).
@@ -22,7 +23,8 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from terrain_mapping.core.gmm import fit_gmm_bic  # noqa: E402
+from terrain_mapping.core import gmm_kernels  # noqa: E402
+from terrain_mapping.core.gmm import _Points, fit_gmm, fit_gmm_bic  # noqa: E402
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
 from terrain_mapping.domain.radar_scan import POINT_FIELDS  # noqa: E402
 
@@ -86,6 +88,25 @@ def mapper_times(window_points: int, scans: int, warm: bool, seed: int = 0) -> t
     return float(np.percentile(t, 50)), float(np.percentile(t, 99)), float(t.max())
 
 
+def em_iteration_us(n: int, k: int, repeats: int) -> None:
+    """One EM iteration (E-step and M-step) at K components on n scan points, float32 and float64 kernels
+    on the same start, median over ``repeats`` runs of 10 iterations each."""
+    scan = radar_scan(Surface(0), 0, n, np.random.default_rng(0))
+    pts = np.c_[scan["x"], scan["y"], scan["z"]].astype(np.float64)
+    p, start = _Points(pts), fit_gmm(pts, k, max_iter=3)
+    trace = np.empty(10)
+    times: dict[str, list[float]] = {"float32": [], "float64": []}
+    for _ in range(repeats):
+        for name, kernel, xs in (("float32", gmm_kernels.em_f32, p.xs32), ("float64", gmm_kernels.em, p.xs)):
+            w, mu, cov = start.weights.copy(), start.means - p.origin, start.covariances.copy()
+            t0 = time.perf_counter()
+            kernel(xs, w, mu, cov, 0.0, 10, 1e-6, trace)
+            times[name].append((time.perf_counter() - t0) / 10)
+    t32, t64 = statistics.median(times["float32"]), statistics.median(times["float64"])
+    print(f"  K={k} n={n:6d}  float32 {t32 * 1e6:6.1f} us  float64 {t64 * 1e6:6.1f} us  "
+          f"ratio {t64 / t32:4.2f}x")
+
+
 def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool) -> None:
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import GaussianMixture
@@ -128,6 +149,9 @@ def main() -> None:
     for n in (1000, 5000, 20000):
         for warm in (True, False):
             mapper_times(n, args.scans, warm)
+    print("One EM iteration (median of 10-iteration runs):")
+    for n in (5000, 20000):
+        em_iteration_us(n, 5, 5 * args.repeats)
     print("K sweep (K = 2..5), cold start, vs sklearn GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1):")
     for n in (1000, 5000):
         for split in (True, False):

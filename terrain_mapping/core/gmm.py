@@ -20,8 +20,8 @@ invariant to that translation, so the BIC equals the BIC on the original points.
 Speed: one EM iteration is a single fused pass over the points (E-step and the sufficient statistics of
 the M-step together, hand-written 3x3 Cholesky), compiled with numba in :mod:`.gmm_kernels`. The
 statistics are accumulated around each component's previous mean, which keeps the one-pass covariance
-free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 1,000
-points the iterations run in float32 (:func:`.gmm_kernels.em_f32`: eight points per SIMD instruction
+free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 500 points
+the iterations run in float32 (:func:`.gmm_kernels.em_f32`: eight points per SIMD instruction
 instead of four; the stopping test keeps scikit-learn's meaning because the float32 change of the mean
 log-likelihood is within 1.5 % of ``tol`` of the float64 one); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
@@ -69,7 +69,7 @@ logger = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3), covariances (K, 3, 3))
 
-#: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4`` and N >= 1000
+#: Arithmetic of the EM iterations: ``auto`` = float32 when ``tol >= 1e-4`` and N >= 500
 #: (:data:`.gmm_kernels.F32_TOL_MIN`, :data:`.gmm_kernels.F32_N_MIN`), float64 otherwise; ``float64`` =
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]

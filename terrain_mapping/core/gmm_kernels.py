@@ -612,11 +612,11 @@ def params_from_labels(x, labels, reg, weights, means, covs):  # pragma: no cove
 #: compares with ``tol`` is at most 1.5 % of it (see above), so the test stops where the float64 one
 #: would. Smaller tolerances (e.g. tests of EM's monotonicity at 1e-8) run in float64.
 F32_TOL_MIN = 1e-4
-#: Fewest points the float32 iteration is used on. Below, a float64 iteration costs at most ~25 us
+#: Fewest points the float32 iteration is used on. Below, a float64 iteration costs at most ~12 us
 #: (K = 5) and a sweep is mostly fixed costs, while EM on a few hundred points is the most sensitive to
 #: rounding: on the demo's ~200-point windows float32 ended 4 of 100 scans at another local optimum
-#: (BIC within 0.15 %, same K, same updates).
-F32_N_MIN = 1000
+#: (BIC within 0.15 %, same K, same updates), so those windows (the paper's radar) stay float64.
+F32_N_MIN = 500
 F32_BLOCK = 1024  # points per block: the (K, F32_BLOCK) float32 scratch, 4 KB per component, in L1 to K = 7
 
 _F = np.float32
