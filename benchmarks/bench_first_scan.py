@@ -9,7 +9,7 @@ controller) for ``--scans`` scans. It prints the start-up (imports and ``build_w
 warms its kernels up), the mapper's time (``ScanStats.processing_ms``, what ``metrics.json`` calls
 ``runtime_ms``) of the first scan that fits a GMM (the first scans may hold too few points for one),
 the slowest of the first 12 scans (the window filling), the median of all scans, and the ratio of the
-slowest first scan to the median:
+first fitted scan to the median:
 
 1. ``warm cache``: numba's cache as ``make build`` leaves it (``python -m terrain_mapping.core.warmup``
    run first, so the case does not depend on what ran before);
@@ -81,7 +81,7 @@ def main() -> None:
     base = dict(os.environ)
     print(f"First scans of a fresh process, demo scenario, pure loop, {args.scans} scans:")
     print(f"  {'case':22s} {'set-up':>7s} {'start-up':>8s} {'(warm-up)':>9s} {'first fit':>13s} "
-          f"{'max of 12':>9s} {'median':>7s} {'max of 12 / median':>18s}")
+          f"{'max of 12':>9s} {'median':>7s} {'first fit / median':>18s}")
     with tempfile.TemporaryDirectory(prefix="numba-cache-") as empty_a, \
             tempfile.TemporaryDirectory(prefix="numba-cache-") as empty_b:
         cases = [("warm cache", base, True), ("cold cache", {**base, "NUMBA_CACHE_DIR": empty_a}, False),
@@ -93,7 +93,7 @@ def main() -> None:
             first = res["fitted"].index(True) if True in res["fitted"] else 0
             med, head = statistics.median(ms), max(ms[:12])
             print(f"  {name:22s} {setup:6.1f}s {res['startup_s']:7.2f}s {res['warm_up_s']:8.2f}s "
-                  f"{ms[first]:6.1f}ms (#{first:d}) {head:7.1f}ms {med:5.1f}ms {head / med:17.2f}x")
+                  f"{ms[first]:6.1f}ms (#{first:d}) {head:7.1f}ms {med:5.1f}ms {ms[first] / med:17.2f}x")
 
 
 if __name__ == "__main__":

@@ -109,9 +109,12 @@ class _Points:
     def __init__(self, points: object) -> None:
         self.x = _as_points(points)
         self.n = int(self.x.shape[0])
-        self.origin = self.x.mean(axis=0) if self.n else np.zeros(3)
-        self.xc = np.ascontiguousarray(self.x - self.origin)
-        self.xs = np.ascontiguousarray(self.xc.T)
+        # Row by coordinate first: numpy's reductions and broadcasts over (N, 3) rows of three are ten
+        # times slower than over three rows of N.
+        xt = np.ascontiguousarray(self.x.T)
+        self.origin = xt.mean(axis=1) if self.n else np.zeros(3)
+        self.xs = xt - self.origin[:, None]
+        self.xc = np.ascontiguousarray(self.xs.T)
         self._xs32: NDArray[np.float32] | None = None
 
     @property
@@ -495,17 +498,19 @@ def _split_component(model: GaussianMixtureModel, j: int | None = None) -> Gauss
 
 def _split_parameters(model: GaussianMixtureModel, j: int | None = None) -> _Start:
     """:func:`_split_component`'s (weights, means, covariances), without building a model."""
+    k = model.n_components
     lam, vec = np.linalg.eigh(model.covariances)
     if j is None:
         j = int(np.argmax(model.weights * lam[:, -1]))
     v, big = vec[j][:, -1], float(lam[j, -1])
     offset = 0.6 * math.sqrt(big) * v
-    cov = model.covariances[j] - 0.6 * big * np.outer(v, v)
-    keep = np.arange(model.n_components) != j
-    half = model.weights[j] / 2.0
-    return (np.concatenate([model.weights[keep], [half, half]]),
-            np.concatenate([model.means[keep], [model.means[j] + offset, model.means[j] - offset]]),
-            np.concatenate([model.covariances[keep], [cov, cov]]))
+    keep = [i for i in range(k) if i != j]
+    weights, means, covs = np.empty(k + 1), np.empty((k + 1, 3)), np.empty((k + 1, 3, 3))
+    weights[:-2], means[:-2], covs[:-2] = model.weights[keep], model.means[keep], model.covariances[keep]
+    weights[-2:] = model.weights[j] / 2.0
+    means[-2], means[-1] = model.means[j] + offset, model.means[j] - offset
+    covs[-2:] = model.covariances[j] - 0.6 * big * np.outer(v, v)
+    return weights, means, covs
 
 
 def fit_gmm_bic(
