@@ -23,7 +23,7 @@ statistics are accumulated around each component's previous mean, which keeps th
 free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 500 points
 the iterations run in float32 (:func:`.gmm_kernels.em_f32`: eight points per SIMD instruction
 instead of four; the stopping test keeps scikit-learn's meaning because the float32 change of the mean
-log-likelihood is within 1.5 % of ``tol`` of the float64 one); the returned model is scored in
+log-likelihood is within 1.4 % of ``tol`` of the float64 one); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
 positive definiteness (degenerate points) is run again in float64. ``precision="float64"`` runs every
 iteration in float64. A sweep validates, centres and converts the points once for all its fits.

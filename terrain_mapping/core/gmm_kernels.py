@@ -604,12 +604,12 @@ def params_from_labels(x, labels, reg, weights, means, covs):  # pragma: no cove
 # F32_BLOCK points and in float64 across blocks. Points are centred by the caller, so a coordinate is at
 # most a few kilometres and its float32 rounding (a few 1e-4 m) is far below the radar's noise. What the
 # stopping test compares with tol is the change of the mean log-likelihood per point between iterations:
-# over 216 converged fits (K = 2, 3, 5 on 1k-20k points of the benchmarks' terrain and the tests'
-# generators; benchmarks/eval_gmm_starts.py --precision) the float32 change was within 1.5e-6 of the
-# float64 one (median 1.5e-7), 1.5 % of the paper's tol of 1e-4.
+# over 288 converged fits (K = 2, 3, 5 on the 48 cases of benchmarks/eval_gmm_starts.py --precision at
+# 1k and 5k points) the float32 change was within 1.4e-6 of the float64 one (median 2.6e-7), 1.4 % of
+# the paper's tol of 1e-4.
 
 #: Smallest ``tol`` the float32 iteration serves (the paper's): the float32 error of the change EM
-#: compares with ``tol`` is at most 1.5 % of it (see above), so the test stops where the float64 one
+#: compares with ``tol`` is at most 1.4 % of it (see above), so the test stops where the float64 one
 #: would. Smaller tolerances (e.g. tests of EM's monotonicity at 1e-8) run in float64.
 F32_TOL_MIN = 1e-4
 #: Fewest points the float32 iteration is used on. Below, a float64 iteration costs at most ~12 us
