@@ -108,7 +108,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
-from terrain_mapping.domain.config import field_specs, param, validate
+from terrain_mapping.domain.config import live_changes, param, validate
 from terrain_mapping.domain.errors import ConfigError, TerrainMappingError
 from terrain_mapping.ros.diagnostics import ScanSequence
 
@@ -218,10 +218,6 @@ class ControllerConfig:
         return max(1, round(self.reset_after_s / self.scan_period_s))
 
 
-#: The fields of :class:`ControllerConfig` a running policy can take a new value of
-#: (:meth:`AzimuthPolicy.reconfigure`).
-_LIVE = {spec.name: spec.live for spec in field_specs(ControllerConfig)}
-
 
 @dataclass(frozen=True)
 class ControllerInput:
@@ -301,14 +297,7 @@ class AzimuthPolicy:
         ConfigError
             As :meth:`reconfigure`.
         """
-        changes = {spec.name: (getattr(self.config, spec.name), getattr(config, spec.name))
-                   for spec in field_specs(ControllerConfig)
-                   if getattr(self.config, spec.name) != getattr(config, spec.name)}
-        fixed = sorted(name for name in changes if not _LIVE[name])
-        if fixed:
-            raise ConfigError(f"ControllerConfig.{fixed[0]} is fixed once the controller is built; only "
-                              f"{', '.join(n for n, live in _LIVE.items() if live)} can change while it runs")
-        return changes
+        return live_changes(self.config, config, owner="the controller")
 
     def reconfigure(self, config: ControllerConfig) -> dict[str, tuple[object, object]]:
         """Take ``config`` from the next stats on; returns the fields that changed, ``{name: (old, new)}``.

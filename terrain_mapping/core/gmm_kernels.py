@@ -33,7 +33,8 @@ Kernels:
 - :func:`params_from_labels`: the M-step of one-hot responsibilities (hard labels (N,)).
 
 The per-block E-step shared by :func:`score` and :func:`em` is written once in :func:`block_log_sum_exp`,
-whose log-density part :func:`block_log_density` :func:`log_prob` also uses. Both are inlined into their
+whose log-density part :func:`block_log_density` :func:`log_prob` also uses; the block moments of both
+EMs once in :func:`block_moments`. They are inlined into their
 callers at numba IR level (``inline="always"``), so they are compiled with the caller's fastmath flags:
 :func:`log_prob` stays strict IEEE, :func:`score` and :func:`em` use :data:`FASTMATH`.
 """
@@ -439,6 +440,44 @@ def log_likelihood(xs, weights, means, pc, logdet):  # pragma: no cover - compil
     return total
 
 
+@njit(inline="always")
+def block_moments(x0, x1, x2, nb, mu, k, lp, inv, zero, nk, sx, sxx):  # pragma: no cover - compiled
+    """Add the block's responsibility-weighted moments of component ``k`` about ``mu[k]`` to the float64
+    totals ``nk``, ``sx``, ``sxx`` (layout of :func:`m_step`).
+
+    ``lp[k]`` holds the block's unnormalised responsibilities and ``inv`` one over their sum per point;
+    the block sums are of ``zero``'s type (float64 in :func:`em`, float32 in :func:`em_f32`). Inlined at
+    numba IR level, so it is compiled with its caller's types and fastmath flags."""
+    m0, m1, m2 = mu[k, 0], mu[k, 1], mu[k, 2]
+    a_n = a0 = a1 = a2 = a00 = a01 = a02 = a11 = a12 = a22 = zero
+    for j in range(nb):
+        r = lp[k, j] * inv[j]
+        d0 = x0[j] - m0
+        d1 = x1[j] - m1
+        d2 = x2[j] - m2
+        r0, r1, r2 = r * d0, r * d1, r * d2
+        a_n += r
+        a0 += r0
+        a1 += r1
+        a2 += r2
+        a00 += r0 * d0
+        a01 += r0 * d1
+        a02 += r0 * d2
+        a11 += r1 * d1
+        a12 += r1 * d2
+        a22 += r2 * d2
+    nk[k] += a_n
+    sx[k, 0] += a0
+    sx[k, 1] += a1
+    sx[k, 2] += a2
+    sxx[k, 0] += a00
+    sxx[k, 1] += a01
+    sxx[k, 2] += a02
+    sxx[k, 3] += a11
+    sxx[k, 4] += a12
+    sxx[k, 5] += a22
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover - compiled
     """EM iterations of a full-covariance mixture, parameters updated in place.
@@ -507,35 +546,7 @@ def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover
             for j in range(nb):
                 ssum[j] = 1.0 / ssum[j]
             for k in range(kk):
-                m0, m1, m2 = means[k, 0], means[k, 1], means[k, 2]
-                row = lp[k]
-                a_n = a0 = a1 = a2 = a00 = a01 = a02 = a11 = a12 = a22 = 0.0
-                for j in range(nb):
-                    r = row[j] * ssum[j]
-                    d0 = x0[j] - m0
-                    d1 = x1[j] - m1
-                    d2 = x2[j] - m2
-                    r0, r1, r2 = r * d0, r * d1, r * d2
-                    a_n += r
-                    a0 += r0
-                    a1 += r1
-                    a2 += r2
-                    a00 += r0 * d0
-                    a01 += r0 * d1
-                    a02 += r0 * d2
-                    a11 += r1 * d1
-                    a12 += r1 * d2
-                    a22 += r2 * d2
-                nk[k] += a_n
-                sx[k, 0] += a0
-                sx[k, 1] += a1
-                sx[k, 2] += a2
-                sxx[k, 0] += a00
-                sxx[k, 1] += a01
-                sxx[k, 2] += a02
-                sxx[k, 3] += a11
-                sxx[k, 4] += a12
-                sxx[k, 5] += a22
+                block_moments(x0, x1, x2, nb, means, k, lp, ssum, 0.0, nk, sx, sxx)
         cur = total / n
         trace[it] = cur
         n_iter = it + 1
@@ -706,40 +717,6 @@ def _exp_sum_f32(lp, k, mx, ssum, nb):  # pragma: no cover - compiled
 
 
 @njit(fastmath=FASTMATH)
-def _moments_f32(x0, x1, x2, nb, mu, k, lp, inv, nk, sx, sxx):  # pragma: no cover - compiled
-    """Add the block's responsibility-weighted moments of component ``k`` about ``mu[k]`` (float32 sums
-    over the block) to the float64 totals ``nk``, ``sx``, ``sxx`` (layout of :func:`m_step`)."""
-    m0, m1, m2 = mu[k, 0], mu[k, 1], mu[k, 2]
-    a_n = a0 = a1 = a2 = a00 = a01 = a02 = a11 = a12 = a22 = _ZERO
-    for j in range(nb):
-        r = lp[k, j] * inv[j]
-        d0 = x0[j] - m0
-        d1 = x1[j] - m1
-        d2 = x2[j] - m2
-        r0, r1, r2 = r * d0, r * d1, r * d2
-        a_n += r
-        a0 += r0
-        a1 += r1
-        a2 += r2
-        a00 += r0 * d0
-        a01 += r0 * d1
-        a02 += r0 * d2
-        a11 += r1 * d1
-        a12 += r1 * d2
-        a22 += r2 * d2
-    nk[k] += a_n
-    sx[k, 0] += a0
-    sx[k, 1] += a1
-    sx[k, 2] += a2
-    sxx[k, 0] += a00
-    sxx[k, 1] += a01
-    sxx[k, 2] += a02
-    sxx[k, 3] += a11
-    sxx[k, 4] += a12
-    sxx[k, 5] += a22
-
-
-@njit(fastmath=FASTMATH)
 def _block_log_likelihood_f32(mx, ssum, nb, group):  # pragma: no cover - compiled
     """``sum_j mx[j] + log(ssum[j])`` in float64, one ``log`` per ``group`` points (a product of
     ``group`` sums, each in [1, K], that cannot overflow)."""
@@ -832,7 +809,7 @@ def em_f32(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no c
             for j in range(nb):
                 ssum[j] = _ONE / ssum[j]
             for k in range(kk):
-                _moments_f32(x0, x1, x2, nb, mu32, k, lp, ssum, nk, sx, sxx)
+                block_moments(x0, x1, x2, nb, mu32, k, lp, ssum, _ZERO, nk, sx, sxx)
         cur = total / n
         trace[it] = cur
         n_iter = it + 1

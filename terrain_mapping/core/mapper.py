@@ -50,7 +50,7 @@ from terrain_mapping.core.point_filter import CellLookup, FilteredScan, Fraction
 from terrain_mapping.core.post_projection import PostProjection
 from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.core.warmup import warm_up
-from terrain_mapping.domain.config import field_specs, param, validate
+from terrain_mapping.domain.config import live_changes, param, validate
 from terrain_mapping.domain.errors import ConfigError
 
 __all__ = ["MapperConfig", "ScanResult", "TerrainMapper"]
@@ -135,10 +135,6 @@ class MapperConfig:
                             n_min=self.nested_n_min, sub_min_points=self.nested_sub_min_points,
                             bic_improvement=self.nested_bic_improvement, k_min=self.k_min, k_max=self.k_max)
 
-
-#: The fields of :class:`MapperConfig` a running mapper can take a new value of
-#: (:meth:`TerrainMapper.reconfigure`).
-_LIVE = {spec.name: spec.live for spec in field_specs(MapperConfig)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,13 +234,7 @@ class TerrainMapper:
             accuracy, the seed), or switches to ``fuse`` with the ``stated`` error model on a mapper built
             without a fractional lookup.
         """
-        changes = {spec.name: (getattr(self.config, spec.name), getattr(config, spec.name))
-                   for spec in field_specs(MapperConfig)
-                   if getattr(self.config, spec.name) != getattr(config, spec.name)}
-        fixed = sorted(name for name in changes if not _LIVE[name])
-        if fixed:
-            raise ConfigError(f"MapperConfig.{fixed[0]} is fixed once the mapper is built; only "
-                              f"{', '.join(n for n, live in _LIVE.items() if live)} can change while it runs")
+        changes = live_changes(self.config, config, owner="the mapper")
         self._check_projection(config)
         return changes
 

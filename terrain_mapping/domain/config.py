@@ -31,7 +31,8 @@ import yaml
 from terrain_mapping.domain.errors import ConfigError, ScenarioError
 
 __all__ = [
-    "FieldSpec", "coerce_values", "field_specs", "from_mapping", "param", "read_scenario_file", "validate"
+    "FieldSpec", "coerce_values", "field_specs", "from_mapping", "live_changes", "param",
+    "read_scenario_file", "validate",
 ]
 
 T = TypeVar("T")
@@ -121,6 +122,25 @@ def field_specs(cls_or_obj: Any) -> list[FieldSpec]:
             )
         )
     return specs
+
+
+def live_changes(old: Any, new: Any, *, owner: str) -> dict[str, tuple[object, object]]:
+    """The fields ``new`` changes from ``old`` (same config class), ``{name: (old, new)}``.
+
+    Raises
+    ------
+    ConfigError
+        A changed field is not declared ``live``: it is fixed once ``owner`` (e.g. "the mapper") is built.
+    """
+    specs = field_specs(old)
+    changes = {spec.name: (getattr(old, spec.name), getattr(new, spec.name))
+               for spec in specs if getattr(old, spec.name) != getattr(new, spec.name)}
+    live = [spec.name for spec in specs if spec.live]
+    fixed = sorted(name for name in changes if name not in live)
+    if fixed:
+        raise ConfigError(f"{type(old).__name__}.{fixed[0]} is fixed once {owner} is built; only "
+                          f"{', '.join(live)} can change while it runs")
+    return changes
 
 
 def validate(obj: Any) -> None:
