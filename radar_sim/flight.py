@@ -3,8 +3,9 @@
 The aircraft starts at (``start_lat``, ``start_lon``) and flies a straight line of the map frame (a
 flat-earth model of the local area, like the radar's straight beams) at ``speed_mps``. Its direction in
 the map frame is the grid bearing of the compass ``heading_deg`` at the start point (they differ by the
-meridian convergence, below 0.1° within 30 km of the map origin); :attr:`Flight.track_deg` is that grid
-bearing, :meth:`Flight.heading_deg` reports the commanded compass heading.
+meridian convergence, about Δlon·sin(lat) from the map origin: 0.2° 30 km east or west of an origin at
+36° N); :attr:`Flight.track_deg` is that grid bearing, :meth:`Flight.heading_deg` reports the commanded
+compass heading.
 
 Altitude is constant: either ``altitude_m`` above MSL, or ``agl_m`` above the terrain **at the start
 point** (the altitude is then ``terrain(start) + agl_m`` for the whole flight; the aircraft does not
@@ -16,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -129,6 +131,25 @@ class Flight:
     def heading_deg(self, t: float = 0.0) -> float:
         """Compass heading at time ``t``, degrees (constant: straight and level flight)."""
         return float(self.config.heading_deg) % 360.0
+
+    @overload
+    def track_deg_at(self, t: float) -> float: ...
+    @overload
+    def track_deg_at(self, t: NDArray[Any]) -> NDArray[np.float64]: ...
+
+    def track_deg_at(self, t: ArrayLike) -> float | NDArray[np.float64]:
+        """Grid bearing of the flight in the map frame at ``t``, degrees: :attr:`track_deg` (constant).
+
+        A float for scalar ``t``, else an array shaped like ``t`` (the interface of
+        :meth:`radar_sim.route.RouteFlight.track_deg_at`).
+        """
+        if np.ndim(t) == 0:
+            return self.track_deg
+        return np.full(np.shape(t), self.track_deg)
+
+    def direction_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Unit (east, north) map-frame direction at ``t`` (constant): (2,) for scalar ``t``, else (n, 2)."""
+        return np.broadcast_to(np.array(self._dir), (*np.shape(t), 2)).copy()
 
     @property
     def direction(self) -> tuple[float, float]:

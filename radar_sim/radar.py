@@ -4,8 +4,8 @@ Geometry (map frame, flat earth): a scan casts ``n_depression x n_azimuth_beams`
 platform. Depression angles δ (below the horizontal) are spaced evenly from ``depression_min_deg`` to
 ``depression_max_deg``; the azimuth sub-beams are the centres of ``n_azimuth_beams`` equal slices of
 ``beam_width_deg`` around the scan's look azimuth. The look azimuth of scan ``k`` follows the pattern
-``k % 4`` → 0, −θ, 0, +θ (degrees relative to the flight track, negative = left) with θ the commanded
-limit clipped to ``[0, max_limit_deg]``.
+``k % 4`` → 0, −θ, 0, +θ (degrees relative to the flight's track at the scan's time, its grid bearing
+in the map frame; negative = left) with θ the commanded limit clipped to ``[0, max_limit_deg]``.
 
 Each beam stops at its **first** crossing of the truth raster (:class:`~radar_sim.truth.TruthSurface`),
 so terrain shadows what lies behind it and a shadowed beam returns nothing, nor does a beam that reaches
@@ -422,7 +422,9 @@ class RadarModel:
     Parameters
     ----------
     truth : TruthSurface (must share the flight's map frame).
-    flight : Flight
+    flight : Flight, or a :class:`~radar_sim.route.RouteFlight` (anything with its ``frame``,
+        ``position``, ``geodetic``, ``heading_deg`` and ``track_deg_at``); scan ``k`` looks relative to
+        the track at its own time.
     config : RadarConfig
     """
 
@@ -443,9 +445,16 @@ class RadarModel:
         self._az_off = np.radians(((np.arange(n) + 0.5) / n - 0.5) * c.beam_width_deg)
         self.n_beams = c.n_depression * n
 
-    def beam_angles(self, look_deg: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(map-frame bearing, depression) of every beam for a look azimuth, radians, shape (n_beams,)."""
-        bearing = math.radians(self.flight.track_deg + look_deg) + self._az_off
+    def beam_angles(
+        self, look_deg: float, track_deg: float | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(map-frame bearing, depression) of every beam for a look azimuth, radians, shape (n_beams,).
+
+        ``look_deg`` is relative to ``track_deg``, the flight's grid bearing (degrees; default: its
+        bearing at the start, ``flight.track_deg_at(0)``, which is a straight flight's for all time).
+        """
+        track = self.flight.track_deg_at(0.0) if track_deg is None else track_deg
+        bearing = math.radians(track + look_deg) + self._az_off
         dep, az = np.meshgrid(self._dep, bearing, indexing="ij")
         return az.ravel(), dep.ravel()
 
@@ -503,7 +512,7 @@ class RadarModel:
         step, look = look_azimuth_deg(int(scan_id), theta)
         t_flight = int(scan_id) * c.scan_period_s  # s since the start of the flight
         pos = self.flight.position(t_flight)
-        az, dep = self.beam_angles(look)
+        az, dep = self.beam_angles(look, self.flight.track_deg_at(t_flight))
         rng_t = self._true_ranges(pos, az, dep)
         gen = np.random.default_rng([c.seed, int(scan_id)])
         noise = gen.standard_normal((self.n_beams, 3))
