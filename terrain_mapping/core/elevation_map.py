@@ -30,6 +30,7 @@ The map never receives NaN or inf: non-finite or out-of-grid inputs are dropped 
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +110,7 @@ class ElevationMap:
         if not prior_sigma_m > 0.0 or not np.isfinite(prior_sigma_m):
             raise MapInputError(f"prior_sigma_m = {prior_sigma_m!r} must be a positive number of metres")
         elev[~np.isfinite(elev)] = np.nan  # inf in a preload is no data too
+        self.prior_sigma_m = float(prior_sigma_m)
         self.elevation = elev
         self.variance = np.where(np.isfinite(elev), np.float32(prior_sigma_m**2), np.float32(np.nan)
                                  ).astype(np.float32)
@@ -120,6 +122,82 @@ class ElevationMap:
         self._acc_wz: NDArray[np.float64] = np.empty(0)
         self._acc_n: NDArray[np.int32] = np.empty(0, dtype=np.int32)
         self._evidence: FuseEvidence | None = None
+
+    @classmethod
+    def from_layers(cls, layers: Mapping[str, NDArray[np.floating]], *, prior_sigma_m: float = 2.0
+                    ) -> ElevationMap:
+        """A map that starts from stored layers (e.g. tiles it was written back to) instead of a preload.
+
+        ``layers`` holds ``elevation`` and optionally ``variance``, ``update_count``, ``last_update_scan``
+        (shape (rows, cols)); a missing layer, or NaN in ``variance`` where the elevation is valid, starts as
+        on a fresh preload.
+        """
+        out = cls(np.asarray(layers["elevation"]), prior_sigma_m=prior_sigma_m)
+        for name, target in (("variance", out.variance), ("update_count", out.update_count),
+                             ("last_update_scan", out.last_update_scan)):
+            value = layers.get(name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=np.float32)
+            if arr.shape != out.shape:
+                raise MapInputError(f"layer {name!r} has shape {arr.shape}, the elevation {out.shape}")
+            np.copyto(target, arr, where=np.isfinite(arr))
+        return out
+
+    def moved(self, offset: tuple[int, int], layers: Mapping[str, NDArray[np.floating]]) -> ElevationMap:
+        """This map on another window of the same post lattice (a map that moves with the aircraft).
+
+        Parameters
+        ----------
+        offset : (dr, dc)
+            Post ``(r, c)`` of the new window is post ``(r + dr, c + dc)`` of this one.
+        layers : mapping of name to ndarray, shape (rows, cols) of the new window
+            The new window's layers as stored (:meth:`from_layers`), used where this map does not reach.
+
+        Returns
+        -------
+        ElevationMap
+            Where the windows overlap, everything this map holds: the four layers and the ``fuse`` rules'
+            per-cell base and evidence. Elsewhere the stored layers, the stored height and variance being
+            the base a ``fuse`` rule starts from (evidence is not stored with a tile).
+        """
+        out = ElevationMap.from_layers(layers, prior_sigma_m=self.prior_sigma_m)
+        (dst, src), source = self._overlap(offset, out.shape)
+        for a, b in zip(out.layers().values(), self.layers().values(), strict=True):
+            a[dst] = b[src]
+        if self._evidence is not None:
+            out._evidence = self._evidence.carried(out.elevation.reshape(-1).copy(),
+                                                   out.variance.reshape(-1).copy(), source)
+        if self._base is not None:
+            valid = source >= 0
+            out._base = out.elevation.reshape(-1).copy()
+            out._base_var = out.variance.reshape(-1).copy()
+            out._acc_w, out._acc_wz = np.zeros(out.elevation.size), np.zeros(out.elevation.size)
+            out._acc_n = np.zeros(out.elevation.size, dtype=np.int32)
+            pairs: list[tuple[NDArray[np.generic], NDArray[np.generic]]] = [
+                (out._base, self._base), (out._base_var, self._base_var), (out._acc_w, self._acc_w),
+                (out._acc_wz, self._acc_wz), (out._acc_n, self._acc_n)]
+            for into, frm in pairs:
+                into[valid] = frm[source[valid]]
+        return out
+
+    def _overlap(self, offset: tuple[int, int], shape: tuple[int, int]
+                 ) -> tuple[tuple[tuple[slice, slice], tuple[slice, slice]], NDArray[np.int64]]:
+        """The overlapping blocks of a window of ``shape`` at ``offset`` (new, this), and for every new
+        cell (flat) its flat index here, -1 outside this map."""
+        dr, dc = (int(v) for v in offset)
+        rows, cols = self.shape
+        r0, r1 = max(0, -dr), min(shape[0], rows - dr)
+        c0, c1 = max(0, -dc), min(shape[1], cols - dc)
+        source = np.full(shape, -1, dtype=np.int64)
+        if r0 >= r1 or c0 >= c1:
+            empty = (slice(0, 0), slice(0, 0))
+            return (empty, empty), source.reshape(-1)
+        dst = (slice(r0, r1), slice(c0, c1))
+        src = (slice(r0 + dr, r1 + dr), slice(c0 + dc, c1 + dc))
+        rr, cc = np.meshgrid(np.arange(r0 + dr, r1 + dr), np.arange(c0 + dc, c1 + dc), indexing="ij")
+        source[dst] = rr * cols + cc
+        return (dst, src), source.reshape(-1)
 
     @property
     def fuse_evidence(self) -> FuseEvidence | None:

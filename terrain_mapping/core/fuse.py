@@ -122,6 +122,34 @@ class FuseEvidence:
     def cells_with_state(self) -> int:
         return self._n
 
+    def carried(self, base: NDArray[np.float32], base_var: NDArray[np.float32],
+                source: NDArray[np.int64]) -> FuseEvidence:
+        """This state on another grid of cells (a map that moved), compacted to the cells it keeps.
+
+        Parameters
+        ----------
+        base, base_var : ndarray, shape (n_new,), float32
+            The new grid's heights and variances as they stand (the base of cells without state).
+        source : ndarray, shape (n_new,), int64
+            For each new cell (flat index), the cell of this grid it is (-1: a cell new to the map).
+
+        Cells that leave keep nothing here (their layers are the map's business); the counters carry on.
+        """
+        out = FuseEvidence(base, base_var)
+        valid = source >= 0
+        old = np.full(source.shape[0], -1, dtype=np.int64)
+        old[valid] = self._slot[source[valid]]
+        keep = np.flatnonzero(old >= 0)
+        if keep.size > out._cap:
+            out._grow(keep.size)
+        for f in self._FIELDS:
+            getattr(out, f)[: keep.size] = getattr(self, f)[old[keep]]
+        out._slot[keep] = np.arange(keep.size, dtype=np.int32)
+        out._n = int(keep.size)
+        out.points_agreeing, out.points_disagreeing = self.points_agreeing, self.points_disagreeing
+        out.large_resets, out.small_resets = self.large_resets, self.small_resets
+        return out
+
     def base_of(self, cells: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The current base and its variance of cells (flat indices; the preload for cells never seen)."""
         slot = self._slot[cells].astype(np.int64)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,6 +165,29 @@ class ScanResult:
         return int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max())
 
 
+#: ``carry(xyz) -> xyz``: points (n, 3), metres, from one ``map`` frame into another.
+PointCarry = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
+def _carried_model(model: GaussianMixtureModel, carry: PointCarry, step_m: float = 1.0
+                   ) -> GaussianMixtureModel:
+    """``model`` seen through ``carry``: means carried, covariances ``J Σ Jᵀ`` with J the Jacobian of
+    ``carry`` at each mean (central differences over ``step_m``; the frame change is smooth on that scale)."""
+    m = model.means
+    k = m.shape[0]
+    probes = np.concatenate([m] + [m + s * step_m * np.eye(3)[i] for i in range(3) for s in (1.0, -1.0)])
+    out = np.asarray(carry(probes), dtype=np.float64)
+    means = out[:k]
+    jac = np.empty((k, 3, 3))
+    for i in range(3):
+        ahead, behind = out[(1 + 2 * i) * k:(2 + 2 * i) * k], out[(2 + 2 * i) * k:(3 + 2 * i) * k]
+        jac[:, :, i] = (ahead - behind) / (2 * step_m)
+    cov = jac @ model.covariances @ jac.transpose(0, 2, 1)
+    cov = 0.5 * (cov + cov.transpose(0, 2, 1))
+    return GaussianMixtureModel.of(model.weights, means, cov, bic=model.bic, converged=model.converged,
+                                   n_iter=model.n_iter, n_points=model.n_points)
+
+
 class TerrainMapper:
     """Refines a preloaded elevation map scan by scan.
 
@@ -267,6 +291,48 @@ class TerrainMapper:
             logger.debug("mapper reconfigured: %s", ", ".join(f"{k} {a!r} -> {b!r}"
                                                              for k, (a, b) in changes.items()))
         return changes
+
+    def move(self, *, offset: tuple[int, int], layers: Mapping[str, NDArray[np.floating]],
+             preload: NDArray[np.floating], cell_lookup: CellLookup,
+             fractional_lookup: FractionalLookup | None = None, carry: PointCarry | None = None) -> None:
+        """Move the map to another window of the same post lattice, and the points to another frame.
+
+        Call it between scans when the map shifts with the aircraft or the ``map`` frame is re-anchored
+        (both at once for a moving map: its frame is centred on it).
+
+        Parameters
+        ----------
+        offset : (dr, dc)
+            Post ``(r, c)`` of the new window is post ``(r + dr, c + dc)`` of the current one.
+        layers : mapping of name to ndarray, shape (rows, cols) of the new window
+            The new window's layers where the current map does not reach (:meth:`ElevationMap.moved`).
+        preload : ndarray, shape (rows, cols)
+            The source's heights on the new window (the slope layers of ``fuse`` are built from it).
+        cell_lookup, fractional_lookup : callables
+            As the constructor's, for the new window in the new frame.
+        carry : callable, optional
+            ``carry(xyz) -> xyz``, shape (n, 3): points from the old frame into the new one (metres, z
+            MSL). The window's points go through it, and so do the warm-start models: the means, and the
+            covariances through the local Jacobian of ``carry`` at each mean, so EM on the carried window
+            continues where it was. None: the frame did not change.
+        """
+        self.map = self.map.moved(offset, layers)
+        self.point_filter = PointFilter(
+            self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
+            z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
+        )
+        self._preload = preload
+        self._fractional_lookup = fractional_lookup
+        self._projection = None
+        self._check_projection(self.config)
+        self._build_projection()
+        self._last_nested = None
+        if carry is None:
+            return
+        for i, xyz in enumerate(self._window):
+            self._window[i] = np.ascontiguousarray(carry(xyz), dtype=np.float64)
+        if self._warm is not None:
+            self._warm = {k: _carried_model(m, carry) for k, m in self._warm.items()}
 
     @property
     def last_nested(self) -> NestedResult | None:
