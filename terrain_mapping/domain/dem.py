@@ -37,6 +37,7 @@ __all__ = [
     "write_geotiff",
     "write_dted",
     "dted_tile_shape",
+    "check_dted_size",
     "affine_apply",
 ]
 
@@ -114,7 +115,8 @@ def _is_dted(path: Path) -> bool:
     return path.suffix.lower() in _DTED_EXT
 
 
-def _check_dted_size(path: Path) -> None:
+def check_dted_size(path: Path) -> None:
+    """Refuse a file that is not a DTED tile or is shorter than its header's post counts need."""
     # GDAL reads a truncated DTED tile as zeros after a warning; compare the size with the layout.
     with path.open("rb") as fh:
         head = fh.read(_DTED_HEADER_BYTES)
@@ -157,7 +159,7 @@ def read_dem(path: str | os.PathLike[str]) -> DemRaster:
     if not p.is_file():
         raise DemError(f"DEM path {p} is not a file")
     if _is_dted(p):
-        _check_dted_size(p)
+        check_dted_size(p)
     try:
         with rasterio.open(p) as src:
             if src.crs is None:

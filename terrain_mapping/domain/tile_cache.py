@@ -36,7 +36,7 @@ from rasterio.crs import CRS
 from rasterio.errors import RasterioError
 from rasterio.windows import Window
 
-from terrain_mapping.domain.dem import DTED_VOID, DemRaster, affine_apply, read_dem
+from terrain_mapping.domain.dem import DTED_VOID, DemRaster, affine_apply, check_dted_size, read_dem
 from terrain_mapping.domain.errors import DemError
 from terrain_mapping.domain.post_grid import MAX_POSTS, PostGrid, sample_dem, sample_posts
 from terrain_mapping.domain.tile_index import CHUNK_POSTS, TileIndex, TileInfo, TileLattice, open_tile_index
@@ -71,10 +71,12 @@ def read_tile(tile: TileInfo, lattice: TileLattice) -> NDArray[np.float32]:
     DemError
         The file is missing, truncated, unreadable, or its georeference disagrees with the index.
     """
-    if tile.kind == "dted":
+    if tile.kind == "dted" and tile.window is None:
         dem = read_dem(tile.path)  # validates the DTED layout (GDAL would read a truncated tile as zeros)
         heights, t, r0, c0 = dem.heights, dem.transform, 0, 0
     else:
+        if tile.kind == "dted":
+            check_dted_size(tile.path)  # as read_dem does for a whole tile
         r0, c0 = (tile.window[0], tile.window[1]) if tile.window else (0, 0)
         win = Window(c0, r0, tile.cols, tile.rows) if tile.window else None
         try:
@@ -186,9 +188,11 @@ class TileCache:
         budget_mb: float = 1024.0,
         level: int | None = None,
         chunk_posts: int = CHUNK_POSTS,
+        dted_chunk_posts: int | None = None,
     ) -> TileCache:
         """A cache over :func:`~terrain_mapping.domain.tile_index.open_tile_index` of ``source``."""
-        return cls(open_tile_index(source, level=level, chunk_posts=chunk_posts), budget_mb=budget_mb)
+        return cls(open_tile_index(source, level=level, chunk_posts=chunk_posts,
+                                   dted_chunk_posts=dted_chunk_posts), budget_mb=budget_mb)
 
     # ------------------------------------------------------------------ state
     @property

@@ -27,6 +27,7 @@ cross the antimeridian.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -264,7 +265,22 @@ class _Native:
     dlon: float
 
 
-def _dted_raw(root: Path, level: int | None) -> list[_Native]:
+def _dted_chunks(n: _Native, chunk: int | None) -> list[_Native]:
+    """A DTED tile as chunks of at most ``chunk + 1`` posts a side, overlapping by one post (so that an
+    upsampled coarse tile covers the lattice posts between its chunks too); the tile itself for None."""
+    if chunk is None or chunk + 1 >= max(n.rows, n.cols):
+        return [n]
+    out = []
+    for r0 in range(0, n.rows - 1, chunk):
+        for c0 in range(0, n.cols - 1, chunk):
+            rows, cols = min(chunk + 1, n.rows - r0), min(chunk + 1, n.cols - c0)
+            out.append(dataclasses.replace(n, key=f"{n.key}#r{r0}c{c0}", window=(r0, c0, rows, cols),
+                                           rows=rows, cols=cols, north=n.north - r0 * n.dlat,
+                                           west=n.west + c0 * n.dlon))
+    return out
+
+
+def _dted_raw(root: Path, level: int | None, chunk: int | None = None) -> list[_Native]:
     chosen: dict[tuple[int, int], tuple[int, Path]] = {}
     for lat, lon, lev, path in _dted_files(root):
         if level is not None and lev != level:
@@ -280,9 +296,9 @@ def _dted_raw(root: Path, level: int | None) -> list[_Native]:
         rows, cols, lat_iv, lon_iv = dted_tile_shape(lev, lat)
         rel = path.relative_to(root)
         name = str(rel.with_suffix("")).replace(os.sep, "/")
-        out.append(_Native(key=str(rel), path=path, kind="dted", name=name, level=lev, window=None, rows=rows,
-                           cols=cols, north=float(lat + 1), west=float(lon), dlat=lat_iv / 3600.0,
-                           dlon=lon_iv / 3600.0))
+        out += _dted_chunks(_Native(key=str(rel), path=path, kind="dted", name=name, level=lev, window=None,
+                                    rows=rows, cols=cols, north=float(lat + 1), west=float(lon),
+                                    dlat=lat_iv / 3600.0, dlon=lon_iv / 3600.0), chunk)
     return out
 
 
@@ -346,6 +362,7 @@ def open_tile_index(
     *,
     level: int | None = None,
     chunk_posts: int = CHUNK_POSTS,
+    dted_chunk_posts: int | None = None,
 ) -> TileIndex:
     """Index a tiled source (forms in the module docstring) without reading any heights.
 
@@ -354,6 +371,9 @@ def open_tile_index(
     source : a DTED or GeoTIFF directory, a ``.vrt`` path, or a list of raster paths.
     level : DTED level to use (0, 1, 2); default the highest present per cell.
     chunk_posts : largest chunk of a VRT or big GeoTIFF, posts a side.
+    dted_chunk_posts : split the tiles of a DTED directory into chunks of this many post intervals a side
+        (1200: a Level 2 tile in 3 x 3 chunks of 5.8 MB), so a cache holds only the parts of tiles a
+        window needs; None (default) pages whole tiles.
 
     Raises
     ------
@@ -365,12 +385,14 @@ def open_tile_index(
         raise DemError(f"DTED level {level!r} is not one of 0, 1, 2")
     if not isinstance(chunk_posts, int) or chunk_posts < 2:
         raise DemError(f"chunk_posts = {chunk_posts!r} must be a whole number >= 2")
+    if dted_chunk_posts is not None and (not isinstance(dted_chunk_posts, int) or dted_chunk_posts < 2):
+        raise DemError(f"dted_chunk_posts = {dted_chunk_posts!r} must be a whole number >= 2 (or None)")
     raw: list[_Native] = []
     if isinstance(source, (str, os.PathLike)):
         p = Path(source).expanduser()
         label = str(p)
         if p.is_dir():
-            raw = _dted_raw(p, level)
+            raw = _dted_raw(p, level, dted_chunk_posts)
             if not raw:
                 tifs = sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in _GEOTIFF_EXT)
                 for q in tifs:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,7 +39,7 @@ from terrain_mapping.domain.post_grid import PostGrid, sample_posts
 from terrain_mapping.domain.tile_cache import TileCache
 from terrain_mapping.domain.tile_index import TileInfo, dted_cell_name
 
-__all__ = ["RefinedTile", "touched_cells", "write_refined_tiles"]
+__all__ = ["RefinedTile", "input_tile_name", "touched_cells", "write_refined_tiles"]
 
 logger = logging.getLogger(__name__)
 
@@ -106,6 +106,13 @@ def _own_tile(cache: TileCache, south: int, west: int) -> TileInfo | None:
     return None
 
 
+def input_tile_name(cache: TileCache, south: int, west: int) -> str:
+    """The relative name (no suffix) refined files of cell (south, west) take: the input DTED tile's
+    (e.g. ``w106/n40`` or ``N40W106``), else the standard layout name."""
+    own = _own_tile(cache, south, west)
+    return own.name if own is not None else dted_cell_name(south, west)
+
+
 def _axis_map(tile_pos: NDArray[np.float64], *, map_first: float, step: float, n: int
               ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     # For each tile post (degrees along one axis): the map post on it, and whether there is one.
@@ -137,6 +144,7 @@ def write_refined_tiles(
     layers: Mapping[str, ArrayLike],
     *,
     include_unchanged: bool = False,
+    cells: Iterable[tuple[int, int]] | None = None,
 ) -> tuple[RefinedTile, ...]:
     """Write the cells the map touched as DTED Level 2 and layered GeoTIFF (see the module docstring).
 
@@ -149,6 +157,9 @@ def write_refined_tiles(
     layers : the map's layers by name, each shape ``grid.shape``, row 0 north (``ElevationMap.layers()``);
         ``elevation`` (metres MSL) and ``update_count`` are required.
     include_unchanged : write every cell the map covers, not only the cells with an updated post.
+    cells : (south, west) of the cells to write, optional (default: all the map touched). A map of one
+        cell's posts touches its neighbours along the shared edges; ``cells=((south, west),)`` writes that
+        cell alone.
 
     Returns
     -------
@@ -173,7 +184,10 @@ def write_refined_tiles(
                        "does not divide a degree; refined tiles need posts on the degree lines (e.g. 1″)")
     out = Path(out_dir)
     written = []
+    wanted = None if cells is None else {(int(s), int(w)) for s, w in cells}
     for south, west in touched_cells(grid, None if include_unchanged else arrays["update_count"]):
+        if wanted is not None and (south, west) not in wanted:
+            continue
         own = _own_tile(cache, south, west)
         name = own.name if own is not None else dted_cell_name(south, west)
         rows, cols, lat_iv, lon_iv = dted_tile_shape(2, south)

@@ -60,6 +60,35 @@ def test_a_window_across_the_corner_of_four_dted_tiles_equals_the_merged_raster(
     assert cache.stats.held_tiles == 4 and np.isfinite(dem.heights).mean() > 0.99
 
 
+def test_dted_tiles_paged_in_chunks_read_as_whole_tiles_and_hold_only_the_chunks_a_window_needs(dted_dir):
+    root, merged = dted_dir
+    chunked = TileCache.open(root, dted_chunk_posts=50)  # 121 posts: chunks of 51, 51, 21 a side
+    assert len(chunked.index.tiles) == 4 * 9
+    dem = chunked.read_window(CORNER)
+    np.testing.assert_array_equal(dem.heights, TileCache.open(root).read_window(CORNER).heights)
+    small = (-84.05, 36.95, -83.95, 37.05)  # a box around the corner: one chunk of each tile
+    fresh = TileCache.open(root, dted_chunk_posts=50)
+    np.testing.assert_array_equal(fresh.read_window(small).heights, _window_of(merged, small)[0])
+    assert fresh.stats.held_tiles == 4 and fresh.stats.held_bytes < 4 * 121 * 121 * 4 / 2
+    lat, lon = _points(300, (-85.0, 36.0, -83.0, 38.0))
+    np.testing.assert_allclose(chunked.sample(lat, lon), sample_dem(merged, lon, lat), atol=1e-3,
+                               equal_nan=True)
+
+
+def test_a_chunked_coarse_tile_on_a_finer_lattice_covers_the_posts_between_its_chunks(tmp_path):
+    rng = np.random.default_rng(3)
+    iv1 = 3.0 / 3600.0
+    write_dted(cell_path(tmp_path, 36, -85, ".dt1"), np.rint(rng.uniform(200.0, 900.0, (1201, 1201))),
+               Affine(iv1, 0, -85 - iv1 / 2, 0, -iv1, 37 + iv1 / 2))
+    write_dted(cell_path(tmp_path, 36, -84, ".dt0"), np.rint(rng.uniform(200.0, 900.0, (121, 121))),
+               Affine(L0, 0, -84 - L0 / 2, 0, -L0, 37 + L0 / 2))
+    box = (-84.3, 36.2, -83.6, 36.9)  # the Level 0 tile, upsampled x10 onto the Level 1 posts
+    whole = TileCache.open(tmp_path).read_window(box).heights
+    parts = TileCache.open(tmp_path, dted_chunk_posts=40).read_window(box).heights
+    np.testing.assert_array_equal(parts, whole)
+    assert np.isfinite(whole).all()
+
+
 @pytest.mark.parametrize("strict", [False, True])
 def test_samples_across_dted_tile_edges_equal_bilinear_samples_of_the_merged_raster(dted_dir, strict):
     root, merged = dted_dir
