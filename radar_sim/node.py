@@ -279,7 +279,8 @@ class RadarSimNode(Node):
             earth = dataclasses.replace(earth_to_map(flight.frame), child=map_frame)
             self._tf_static_pub.publish(tf_message([earth, base_to_radar()], stamp_s=stamp_s))
             self._static_sent = True
-        aircraft = dataclasses.replace(map_to_base(position, flight.track_deg), parent=map_frame)
+        track = flight.track_deg_at(self.next_scan * self.model.config.scan_period_s)
+        aircraft = dataclasses.replace(map_to_base(position, track), parent=map_frame)
         self._tf_pub.publish(tf_message([aircraft], stamp_s=stamp_s))
         lat, lon, alt = geodetic
         self._fix_pub.publish(navsat_fix_msg(lat, lon, alt, stamp_s=stamp_s))

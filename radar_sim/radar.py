@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radar_sim.flight import Flight
+from radar_sim.route import RouteFlight
 from radar_sim.truth import BLOCK_CELLS, TruthSurface
 from terrain_mapping.domain.config import from_mapping, param, validate
 from terrain_mapping.domain.errors import ConfigError
@@ -428,7 +429,8 @@ class RadarModel:
     config : RadarConfig
     """
 
-    def __init__(self, truth: TruthSurface, flight: Flight, config: RadarConfig | None = None) -> None:
+    def __init__(self, truth: TruthSurface, flight: Flight | RouteFlight,
+                 config: RadarConfig | None = None) -> None:
         self.truth = truth
         self.flight = flight
         self.config = config or RadarConfig()

@@ -1,4 +1,4 @@
-"""The ``terrain-mapping`` command (DESIGN §9): demo, run, replay, play, experiment, launch, sweep.
+"""The ``terrain-mapping`` command (DESIGN §9): demo, run, replay, play, experiment, launch, sweep, fly.
 
     terrain-mapping demo [--out DIR] [--processes] [--no-compare] [--foxglove [HOST:PORT]]
     terrain-mapping run --config SCENARIO.yaml --out DIR [--processes] [--no-ros] [--foxglove [HOST:PORT]]
@@ -9,6 +9,10 @@
     terrain-mapping experiment NAME --out DIR [--workers N]
     terrain-mapping launch FILE [NAME:=VALUE ...] [--show-args | --print]
     terrain-mapping sweep SPEC.yaml --out DIR [--workers N | --scheduler ADDRESS]
+    terrain-mapping fly SORTIE.yaml --out DIR [--set KEY=VALUE ...]
+
+``fly`` flies a long route over a tiled source in the pure loop (no ROS) with a map that moves with the
+aircraft, and writes the refined tiles (:mod:`terrain_mapping.app.sortie`).
 
 ``launch`` runs a ROS 2 launch file in the launch YAML format (the same file ``ros2 launch`` runs on a
 ROS 2 install; :mod:`terrain_mapping.app.launch_file` says what it supports), one process per node.
@@ -373,6 +377,42 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fly(args: argparse.Namespace) -> int:
+    import json
+
+    from terrain_mapping.app.run_report import check_output_dir
+    from terrain_mapping.app.sortie import load_sortie, run_sortie, sortie_from_mapping, write_summary
+    from terrain_mapping.domain.config import read_scenario_file
+
+    if args.set:
+        data = dict(read_scenario_file(args.sortie))
+        for item in args.set:
+            if "=" not in item or "." not in item.split("=", 1)[0]:
+                raise TerrainMappingError(f"--set {item!r}: expected section.key=value, "
+                                          "e.g. mapper.update_rule=fuse")
+            key, value = item.split("=", 1)
+            section, sub = key.split(".", 1)
+            data[section] = {**dict(data.get(section) or {}), sub: yaml.safe_load(value)}
+        sortie = sortie_from_mapping(data, where=args.sortie)
+    else:
+        sortie = load_sortie(args.sortie)
+    out = check_output_dir(args.out)
+    bar = ProgressBar("scans", sortie.scans)
+    result = run_sortie(sortie, out, progress=bar)
+    bar.close()
+    summary = json.loads(write_summary(result, sortie, out / "sortie.json").read_text())
+    e = summary["errors"]
+    print(f"{sortie.name}: {summary['scans']} scans ({summary['flight_s']:.0f} s of flight) in "
+          f"{summary['wall_s']:.1f} s = {summary['x_real_time']:.1f}x real time, {summary['reanchorings']} "
+          f"re-anchorings, RSS max {summary['rss_mb']['max']:.0f} MB")
+    print(f"updated posts {e['updated_posts']}: RMSE vs truth preload {e['rmse_preload_m']:.2f} m -> map "
+          f"{e['rmse_map_m']:.2f} m")
+    for t in result.tiles:
+        print(f"  {t.dted_path}  ({t.updated_posts} updated posts) + {t.geotiff_path.name}")
+    print(f"figures: {out / 'sortie.json'}")
+    return 0
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from terrain_mapping.app.sweep import sweep_command
 
@@ -523,6 +563,14 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run on a running Dask cluster instead, e.g. tcp://10.0.0.5:8786")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "fly", help="fly a sortie's route over tiled terrain (pure loop, moving map) and write refined tiles"
+    )
+    p.add_argument("sortie", help="sortie YAML (terrain.source: a DTED or GeoTIFF directory or a .vrt)")
+    p.add_argument("--out", required=True, help="output directory (tiles/, sortie.json)")
+    add_sets(p)
+    p.set_defaults(func=_cmd_fly)
     return parser
 
 

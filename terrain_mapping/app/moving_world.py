@@ -1,0 +1,363 @@
+"""A world that moves with the aircraft: a window of the tiled map around it, in a frame re-anchored on it.
+
+For flights longer than one map (an hour at 250 m/s is 900 km and many 1° tiles), the map is neither
+loaded whole nor kept in one ``map`` frame. :class:`MovingWorld` holds:
+
+- a :class:`~terrain_mapping.domain.tile_cache.TileCache` over the tiled source (pages tiles in ahead of
+  the aircraft, evicts the ones behind, within ``tile_budget_mb``);
+- the **working window**: a square of 1″ posts of half-width ``reanchor_km + radar range + margin_km``
+  centred on the post nearest the aircraft when it was placed. Its ``map`` frame is centred on that post
+  (:attr:`PostGrid.frame`), so re-anchoring the frame and moving the window are one step;
+- the truth the radar sees over the window (source + the scenario's changes, in the window's frame) and
+  the radar and flight in that frame;
+- a :class:`~terrain_mapping.domain.layer_store.TileLayerStore` that the posts the window leaves are
+  written back to, and read from again when the window comes back over them.
+
+When the aircraft is more than ``reanchor_km`` from the origin, :meth:`MovingWorld.follow` moves: the
+departing posts are written back, the new window's layers come from the old window where they overlap
+and from the store (else the source) elsewhere, and the mapper's window points and warm-start models are
+carried into the new frame (:meth:`TerrainMapper.move`). No point the mapper sees is then farther than
+``reanchor_km + range`` from its origin, where the radar's flat-earth model holds: the frame's height
+drop (the Earth's curvature, ``d² / 2R``) at that distance is reported as :attr:`flat_earth_drop_m`.
+
+Heights are metres MSL. Missing tiles read as no data (the radar sees nothing there, the map keeps NaN).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from radar_sim.radar import RadarConfig, RadarModel
+from radar_sim.route import Route
+from radar_sim.truth import TerrainChange, TruthSurface
+from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
+from terrain_mapping.domain.config import param, validate
+from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.domain.geo import MapFrame
+from terrain_mapping.domain.layer_store import LAYER_NAMES, TileLayerStore
+from terrain_mapping.domain.post_grid import PostGrid
+from terrain_mapping.domain.tile_cache import TileCache, corridor_bounds
+from terrain_mapping.domain.tile_writer import RefinedTile, write_refined_tiles
+
+__all__ = ["MovingMapConfig", "MovingWorld", "Placement"]
+
+logger = logging.getLogger(__name__)
+
+_EARTH_RADIUS_M = 6_371_000.0
+_ARCSEC = 1.0 / 3600.0
+
+#: (r0, r1, c0, c1): a half-open block of a window's posts.
+Block = tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class MovingMapConfig:
+    """How the working window follows the aircraft (YAML ``moving_map:``)."""
+
+    reanchor_km: float = param(10.0, "re-anchor the map frame and move the window when the aircraft is "
+                               "this far from the origin, km", low=0.5, high=50.0)
+    margin_km: float = param(1.0, "window beyond the radar's reach from the re-anchoring point, km",
+                             low=0.0, high=20.0)
+    tile_budget_mb: float = param(512.0, "memory the source tiles held may take, MB", low=0.01,
+                                  high=100_000.0)
+    tile_chunk_posts: int = param(1200, "page DTED tiles in chunks of this many post intervals a side (a "
+                                  "Level 2 tile in 3 x 3), so only the parts the window needs are held; 0 = "
+                                  "whole tiles", low=0, high=100_000)
+    gdal_cache_mb: int = param(64, "GDAL's raster block cache during the flight, MB (GDAL's default, 5 % "
+                               "of the RAM, the tiles read and written back would fill)", low=1, high=100_000)
+    truth_spacing_m: float = param(15.0, "node spacing of the radar's truth raster, metres", low=1.0,
+                                   high=200.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.tile_chunk_posts == 1:
+            raise ConfigError("MovingMapConfig.tile_chunk_posts = 1: a chunk needs at least 2 post "
+                              "intervals; use 0 (whole tiles) or >= 2")
+
+
+@dataclass(frozen=True)
+class Placement:
+    """One placement of the working window (the first, then one per re-anchoring).
+
+    Attributes
+    ----------
+    scan_id : the first scan taken in it.
+    grid : its posts; ``grid.frame`` is the ``map`` frame from then on.
+    lattice_origin : (row, col) of post (0, 0) on the 1″ lattice (rows count south from lat 0).
+    seconds : wall time the move took (write-back, reads, truth, carry), s.
+    written_posts : posts written back to the store by this move.
+    """
+
+    scan_id: int
+    grid: PostGrid
+    lattice_origin: tuple[int, int]
+    seconds: float
+    written_posts: int
+
+
+def _release_freed_heap() -> None:
+    """Give the heap's free memory back to the OS (glibc; a no-op elsewhere).
+
+    A move frees one window's arrays as the next one's are made; glibc keeps such freed blocks for
+    reuse, so without this the resident size would ratchet up by a window's worth over a flight.
+    """
+    global _LIBC
+    if _LIBC is None:
+        try:
+            libc = ctypes.CDLL("libc.so.6")
+            libc.malloc_trim.argtypes = [ctypes.c_size_t]
+            _LIBC = libc
+        except (OSError, AttributeError):
+            _LIBC = False
+    if isinstance(_LIBC, ctypes.CDLL):
+        _LIBC.malloc_trim(0)
+
+
+_LIBC: ctypes.CDLL | bool | None = None
+
+
+def _lattice_origin(grid: PostGrid) -> tuple[int, int]:
+    return -round(grid.north_deg * 3600.0), round(grid.west_deg * 3600.0)
+
+
+def window_grid(lat: float, lon: float, half_m: float) -> PostGrid:
+    """The square of 1″ posts of half-width ``half_m`` (at least) centred on the post nearest (lat, lon)."""
+    phi = math.radians(lat)
+    m_lat = 111_132.954 - 559.822 * math.cos(2 * phi) + 1.175 * math.cos(4 * phi)
+    m_lon = max(111_412.84 * math.cos(phi) - 93.5 * math.cos(3 * phi), 1.0)
+    # one post more than the metres per degree say: the window's edge then lies beyond half_m in the
+    # frame too, where the projection's scale and the meridians' convergence move it by a few metres
+    hr = math.ceil(half_m / (m_lat * _ARCSEC)) + 1
+    hc = math.ceil(half_m / (m_lon * _ARCSEC)) + 1
+    ci, cj = round(lat * 3600.0), round(lon * 3600.0)
+    return PostGrid(north_deg=(ci + hr) * _ARCSEC, west_deg=(cj - hc) * _ARCSEC, dlat_deg=_ARCSEC,
+                    dlon_deg=_ARCSEC, rows=2 * hr + 1, cols=2 * hc + 1)
+
+
+def _outside(old: Block, new: Block) -> list[Block]:
+    """Blocks (r0, r1, c0, c1) of ``old`` not in ``new`` (both in old's row/col numbering), up to four."""
+    r0, r1, c0, c1 = old
+    a0, a1, b0, b1 = max(r0, new[0]), min(r1, new[1]), max(c0, new[2]), min(c1, new[3])
+    if a0 >= a1 or b0 >= b1:
+        return [old]
+    parts = [(r0, a0, c0, c1), (a1, r1, c0, c1), (a0, a1, c0, b0), (a0, a1, b1, c1)]
+    return [p for p in parts if p[0] < p[1] and p[2] < p[3]]
+
+
+@dataclass
+class FlightErrors:
+    """Errors against the truth of the posts the map updated, gathered as each post leaves the window.
+
+    A post that the window leaves twice (flown over again later) counts once per departure.
+    """
+
+    posts: int = 0
+    sq_preload: float = 0.0
+    sq_map: float = 0.0
+    changed_posts: int = 0
+    sq_changed_preload: float = 0.0
+    sq_changed_map: float = 0.0
+    max_abs_map: float = 0.0
+
+    def add(self, preload: NDArray[np.floating], mapped: NDArray[np.floating], truth: NDArray[np.floating],
+            *, change_m: float = 3.0) -> None:
+        ok = np.isfinite(preload) & np.isfinite(mapped) & np.isfinite(truth)
+        p, m, t = (np.asarray(a, np.float64)[ok] for a in (preload, mapped, truth))
+        self.posts += int(p.size)
+        self.sq_preload += float(np.sum((p - t) ** 2))
+        self.sq_map += float(np.sum((m - t) ** 2))
+        ch = np.abs(p - t) > change_m
+        self.changed_posts += int(ch.sum())
+        self.sq_changed_preload += float(np.sum((p[ch] - t[ch]) ** 2))
+        self.sq_changed_map += float(np.sum((m[ch] - t[ch]) ** 2))
+        if m.size:
+            self.max_abs_map = max(self.max_abs_map, float(np.max(np.abs(m - t))))
+
+    def summary(self) -> dict[str, float | int]:
+        def rmse(sq: float, n: int) -> float:
+            return math.sqrt(sq / n) if n else math.nan
+
+        return {"updated_posts": self.posts, "rmse_preload_m": rmse(self.sq_preload, self.posts),
+                "rmse_map_m": rmse(self.sq_map, self.posts), "changed_posts": self.changed_posts,
+                "rmse_changed_preload_m": rmse(self.sq_changed_preload, self.changed_posts),
+                "rmse_changed_map_m": rmse(self.sq_changed_map, self.changed_posts),
+                "max_abs_error_map_m": self.max_abs_map}
+
+
+@dataclass
+class MovingWorld:
+    """The tiled source, the working window, its truth, radar and mapper, and the write-back store.
+
+    Build it with :meth:`start`; call :meth:`follow` before every scan, :meth:`finish` at the end.
+    """
+
+    cache: TileCache
+    store: TileLayerStore
+    route: Route
+    changes: tuple[TerrainChange, ...]
+    radar_config: RadarConfig
+    mapper_config: MapperConfig
+    config: MovingMapConfig
+    grid: PostGrid = field(init=False)
+    preload: NDArray[np.float32] = field(init=False)
+    truth: TruthSurface = field(init=False)
+    radar: RadarModel = field(init=False)
+    mapper: TerrainMapper = field(init=False)
+    placements: list[Placement] = field(default_factory=list)
+    errors: FlightErrors = field(default_factory=FlightErrors)
+
+    @property
+    def half_m(self) -> float:
+        """Half-width of the window, metres: re-anchoring distance + radar range + margin."""
+        return 1000.0 * (self.config.reanchor_km + self.config.margin_km) + self.radar_config.range_max_m
+
+    @property
+    def frame(self) -> MapFrame:
+        """The current ``map`` frame (the window's centre post)."""
+        return self.grid.frame
+
+    @property
+    def flat_earth_drop_m(self) -> float:
+        """How far the Earth's surface falls below the frame's plane at the farthest point the mapper
+        sees (re-anchoring distance + radar range), metres: the flat-earth model's height error bound."""
+        d = 1000.0 * self.config.reanchor_km + self.radar_config.range_max_m
+        return d * d / (2.0 * _EARTH_RADIUS_M)
+
+    @classmethod
+    def start(cls, cache: TileCache, store: TileLayerStore, route: Route, *,
+              changes: tuple[TerrainChange, ...] = (), radar_config: RadarConfig | None = None,
+              mapper_config: MapperConfig | None = None, config: MovingMapConfig | None = None
+              ) -> MovingWorld:
+        """The world with its window placed around the route's start."""
+        world = cls(cache=cache, store=store, route=route, changes=tuple(changes),
+                    radar_config=radar_config or RadarConfig(), mapper_config=mapper_config or MapperConfig(),
+                    config=config or MovingMapConfig())
+        t0 = time.perf_counter()
+        lat, lon, _ = route.geodetic(0.0)
+        grid = window_grid(float(lat), float(lon), world.half_m)
+        world._place(grid)
+        world.mapper = TerrainMapper(world.grid_layers(grid)["elevation"], grid.cells_of_xy,
+                                     world.mapper_config, fractional_lookup=grid.fractional_cells_of_xy)
+        world.placements.append(Placement(scan_id=0, grid=grid, lattice_origin=_lattice_origin(grid),
+                                          seconds=time.perf_counter() - t0, written_posts=0))
+        return world
+
+    # ------------------------------------------------------------------ placing the window
+    def grid_layers(self, grid: PostGrid) -> dict[str, NDArray[np.float32]]:
+        """The layers of ``grid`` as stored: written-back posts from the store, the source elsewhere."""
+        stored = self.store.read(grid)
+        have = np.isfinite(stored["update_count"])
+        elevation = np.where(have, stored["elevation"], self.preload).astype(np.float32)
+        out = {"elevation": elevation}
+        for name in LAYER_NAMES[1:]:
+            out[name] = np.where(have, stored[name], np.nan).astype(np.float32)
+        return out
+
+    def _place(self, grid: PostGrid) -> None:
+        """Source, truth, flight and radar of the window ``grid`` (the mapper is moved by the caller)."""
+        west, east = grid.west_deg, grid.west_deg + (grid.cols - 1) * grid.dlon_deg
+        north, south = grid.north_deg, grid.north_deg - (grid.rows - 1) * grid.dlat_deg
+        box = (west, south, east, north)
+        self.cache.evict_outside(box)
+        self.cache.ensure(box)
+        self.grid = grid
+        self.preload = self.cache.heights_at_posts(grid)
+        pad = 2.0 * max(self.cache.lattice.dlat_deg, self.cache.lattice.dlon_deg)
+        dem = self.cache.read_window((west - pad, south - pad, east + pad, north + pad),
+                                     max_posts=4 * grid.rows * grid.cols)
+        self.truth = TruthSurface.for_grid(dem, grid, changes=self.changes,
+                                           spacing_m=self.config.truth_spacing_m)
+        self.radar = RadarModel(self.truth, self.route.in_frame(grid.frame), self.radar_config)
+
+    def _carry(self, old: MapFrame, new: MapFrame):  # type: ignore[no-untyped-def]
+        def carry(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
+            lat, lon, _ = old.to_geodetic(xyz[:, 0], xyz[:, 1])
+            x, y, _ = new.to_map(lat, lon)
+            return np.stack([x, y, xyz[:, 2]], axis=1)
+
+        return carry
+
+    def _evaluate(self, block: Block) -> None:
+        r0, r1, c0, c1 = block
+        count = self.mapper.map.update_count[r0:r1, c0:c1]
+        rr, cc = np.nonzero(count > 0)
+        if rr.size == 0:
+            return
+        rr, cc = rr + r0, cc + c0
+        x, y = self.grid.xy_of_cells(rr, cc)
+        self.errors.add(self.preload[rr, cc], self.mapper.map.elevation[rr, cc], self.truth.height(x, y))
+
+    def write_back(self, blocks: list[Block]) -> int:
+        """Write ``blocks`` of the current window to the store (and score their updated posts)."""
+        layers = self.mapper.map.layers()
+        written = 0
+        for b in blocks:
+            self._evaluate(b)
+            written += self.store.write(self.grid, layers, b)
+        return written
+
+    def follow(self, scan_id: int) -> Placement | None:
+        """Before scan ``scan_id``: move the window if the aircraft is ``reanchor_km`` from the origin."""
+        t = scan_id * self.radar_config.scan_period_s
+        lat, lon, _ = self.route.geodetic(t)
+        x, y, _ = self.frame.to_map(float(lat), float(lon))
+        if math.hypot(float(x), float(y)) <= 1000.0 * self.config.reanchor_km:
+            return None
+        t0 = time.perf_counter()
+        old_grid, old_frame = self.grid, self.frame
+        new_grid = window_grid(float(lat), float(lon), self.half_m)
+        (oi, oj), (ni, nj) = _lattice_origin(old_grid), _lattice_origin(new_grid)
+        dr, dc = ni - oi, nj - oj
+        written = self.write_back(_outside((0, old_grid.rows, 0, old_grid.cols),
+                                           (dr, dr + new_grid.rows, dc, dc + new_grid.cols)))
+        self._place(new_grid)
+        self.mapper.move(offset=(dr, dc), layers=self.grid_layers(new_grid), preload=self.preload,
+                         cell_lookup=new_grid.cells_of_xy, fractional_lookup=new_grid.fractional_cells_of_xy,
+                         carry=self._carry(old_frame, new_grid.frame))
+        _release_freed_heap()
+        placement = Placement(scan_id=scan_id, grid=new_grid, lattice_origin=(ni, nj),
+                              seconds=time.perf_counter() - t0, written_posts=written)
+        self.placements.append(placement)
+        logger.info("scan %d: map re-anchored at (%.5f, %.5f), %d x %d posts, %d posts written back, %.2f s",
+                    scan_id, float(lat), float(lon), new_grid.rows, new_grid.cols, written, placement.seconds)
+        return placement
+
+    def ahead(self, scan_id: int) -> None:
+        """Page in the tiles the radar will need next (the corridor ahead), within the budget."""
+        t = scan_id * self.radar_config.scan_period_s
+        lat, lon, _ = self.route.geodetic(t)
+        heading = self.route.heading_deg(t)
+        # the next window reaches half_m beyond the next re-anchoring point, reanchor_km ahead
+        ahead = self.half_m + 1000.0 * self.config.reanchor_km
+        self.cache.ensure(corridor_bounds(float(lat), float(lon), float(heading), ahead_m=ahead,
+                                          half_width_m=self.half_m))
+
+    def finish(self, out_dir: str | Path | None) -> tuple[RefinedTile, ...]:
+        """Write the window back, then every cell the window covered as refined tiles (DTED Level 2 +
+        GeoTIFF, :func:`write_refined_tiles`) under ``out_dir``; cells with no input tile and no update
+        (the window reached past the tiles given) are not written. ``out_dir`` None: write back only."""
+        self.write_back([(0, self.grid.rows, 0, self.grid.cols)])
+        if out_dir is None:
+            return ()
+        written: list[RefinedTile] = []
+        eps = 1e-6
+        for south, west in self.store.cells:
+            layers = self.store.cell_layers(south, west)
+            has_input = bool(self.cache.index.intersecting((west + eps, south + eps, west + 1 - eps,
+                                                            south + 1 - eps)))
+            updated = bool(np.any(np.nan_to_num(layers["update_count"]) > 0))
+            if not has_input and not updated:
+                continue  # beyond the tiles given (the window only reached over it): nothing to write
+            cell = self.store.cell_grid(south, west)
+            written += write_refined_tiles(out_dir, self.cache, cell, layers=layers, include_unchanged=True,
+                                           cells=((south, west),))
+        return tuple(written)
+
