@@ -53,8 +53,9 @@ $(STAMPS)/build: $(STAMPS)/venv $(MSG_SOURCES) setup.py setup.cfg package.xml co
 		| sed "/doesn't contain any 'local_setup/d"
 	@$(BIN)/python scripts/link_workspace.py
 	@$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 | $(PIP_FILTER)
-	@# Fill numba's cache (terrain_mapping/core/__pycache__) so the first scan of a run compiles nothing.
+	@# Fill numba's caches (terrain_mapping/core/, radar_sim/__pycache__) so the first scan of a run compiles nothing.
 	@$(BIN)/python -m terrain_mapping.core.warmup
+	@$(BIN)/python -m radar_sim.warmup
 	@# setup.cfg sends console scripts to lib/terrain_mapping/ (where `ros2 run` looks); expose them in the venv too.
 	@for exe in $(VENV)/lib/terrain_mapping/*; do ln -sf "$(ROOT)/$$exe" $(BIN)/; done
 	@touch $@

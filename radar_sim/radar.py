@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from radar_sim.flight import Flight
 from radar_sim.route import RouteFlight
 from radar_sim.truth import BLOCK_CELLS, TruthSurface
+from radar_sim.warmup import warm_up
 from terrain_mapping.domain.config import from_mapping, param, validate
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.domain.radar_scan import POINT_DTYPE, RadarScanData
@@ -442,6 +443,7 @@ class RadarModel:
                 "build both in the post grid's frame"
             )
         c = self.config
+        warm_up()  # the ray caster loads (or, without a cache, compiles) now rather than in the first scan
         self._dep = np.radians(np.linspace(c.depression_min_deg, c.depression_max_deg, c.n_depression))
         n = c.n_azimuth_beams
         self._az_off = np.radians(((np.arange(n) + 0.5) / n - 0.5) * c.beam_width_deg)
