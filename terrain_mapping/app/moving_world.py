@@ -16,9 +16,18 @@ loaded whole nor kept in one ``map`` frame. :class:`MovingWorld` holds:
 When the aircraft is more than ``reanchor_km`` from the origin, :meth:`MovingWorld.follow` moves: the
 departing posts are written back, the new window's layers come from the old window where they overlap
 and from the store (else the source) elsewhere, and the mapper's window points and warm-start models are
-carried into the new frame (:meth:`TerrainMapper.move`). No point the mapper sees is then farther than
-``reanchor_km + range`` from its origin, where the radar's flat-earth model holds: the frame's height
-drop (the Earth's curvature, ``d² / 2R``) at that distance is reported as :attr:`flat_earth_drop_m`.
+carried into the new frame (:meth:`TerrainMapper.move`).
+
+The flat-earth bound. The ``map`` frame is flat: x, y on an azimuthal-equidistant projection, z the MSL
+height, and the simulated radar casts straight rays in it. Two things follow. The frame's own distortion
+grows with the distance from its origin: the projection stretches distances across the radial by
+``(d/R)² / 6``, so an aircraft-to-point distance of the radar's range, at ``d = reanchor_km + range``
+from the origin, is off by :attr:`MovingWorld.frame_distortion_m` (a few centimetres for 10 km + 20 km;
+a fixed origin 450 km behind the aircraft would make it ~20 m). Re-anchoring bounds this one, and a run
+refuses a configuration where it reaches a tenth of a post spacing (3 m). What re-anchoring cannot change
+is the radar's own flat-earth geometry: over its range the Earth's surface falls below a straight line
+by ``r² / 2kR`` (:attr:`MovingWorld.radar_curvature_m`, 23 m at 20 km with the standard refraction
+k = 4/3), which the simulator neglects as the paper's radar model does.
 
 Heights are metres MSL. Missing tiles read as no data (the radar sees nothing there, the map keeps NaN).
 """
@@ -52,6 +61,8 @@ __all__ = ["MovingMapConfig", "MovingWorld", "Placement"]
 logger = logging.getLogger(__name__)
 
 _EARTH_RADIUS_M = 6_371_000.0
+#: The largest frame distortion of a distance a run accepts, metres (a tenth of a 1″ post spacing).
+_MAX_FRAME_DISTORTION_M = 3.0
 _ARCSEC = 1.0 / 3600.0
 
 #: (r0, r1, c0, c1): a half-open block of a window's posts.
@@ -225,11 +236,18 @@ class MovingWorld:
         return self.grid.frame
 
     @property
-    def flat_earth_drop_m(self) -> float:
-        """How far the Earth's surface falls below the frame's plane at the farthest point the mapper
-        sees (re-anchoring distance + radar range), metres: the flat-earth model's height error bound."""
+    def frame_distortion_m(self) -> float:
+        """Error of an aircraft-to-point distance of the radar's range at the farthest the mapper sees from
+        the origin (re-anchoring distance + range), metres: the projection's scale error there times it."""
         d = 1000.0 * self.config.reanchor_km + self.radar_config.range_max_m
-        return d * d / (2.0 * _EARTH_RADIUS_M)
+        return (d / _EARTH_RADIUS_M) ** 2 / 6.0 * self.radar_config.range_max_m
+
+    @property
+    def radar_curvature_m(self) -> float:
+        """How far the Earth's surface falls below a straight ray at the radar's range (refraction
+        k = 4/3), metres: the flat-earth radar model's own height error, whatever the frame."""
+        r = self.radar_config.range_max_m
+        return r * r / (2.0 * (4.0 / 3.0) * _EARTH_RADIUS_M)
 
     @classmethod
     def start(cls, cache: TileCache, store: TileLayerStore, route: Route, *,
@@ -240,6 +258,11 @@ class MovingWorld:
         world = cls(cache=cache, store=store, route=route, changes=tuple(changes),
                     radar_config=radar_config or RadarConfig(), mapper_config=mapper_config or MapperConfig(),
                     config=config or MovingMapConfig())
+        if world.frame_distortion_m > _MAX_FRAME_DISTORTION_M:
+            raise ConfigError(f"moving_map.reanchor_km = {world.config.reanchor_km} with a radar range of "
+                              f"{world.radar_config.range_max_m:.0f} m lets the frame distort distances by "
+                              f"{world.frame_distortion_m:.1f} m (allowed {_MAX_FRAME_DISTORTION_M} m); "
+                              "re-anchor more often")
         t0 = time.perf_counter()
         lat, lon, _ = route.geodetic(0.0)
         grid = window_grid(float(lat), float(lon), world.half_m)

@@ -171,7 +171,10 @@ class SortieResult:
     updates: list[NDArray[np.float64]] = field(default_factory=list)
     wall_s: float = 0.0
     finish_s: float = 0.0
-    flat_earth_drop_m: float = 0.0
+    frame_distortion_m: float = 0.0
+    radar_curvature_m: float = 0.0
+    #: (lat, lon) of the aircraft at the last scan, degrees.
+    last_position: tuple[float, float] = (math.nan, math.nan)
     scan_period_s: float = 0.25
 
     def summary(self) -> dict[str, Any]:
@@ -193,7 +196,7 @@ class SortieResult:
                        "last": rss[-1] if rss else math.nan},
             "tiles_held_max": max((s[2] for s in self.samples), default=0),
             "tile_mb_held_max": max((s[3] for s in self.samples), default=0.0),
-            "flat_earth_drop_m": self.flat_earth_drop_m,
+            "frame_distortion_m": self.frame_distortion_m, "radar_curvature_m": self.radar_curvature_m,
             "errors": self.errors,
             "tiles": [{"name": t.name, "dted": str(t.dted_path), "geotiff": str(t.geotiff_path),
                        "updated_posts": t.updated_posts, "mapped_posts": t.mapped_posts} for t in self.tiles],
@@ -252,7 +255,7 @@ def _fly(sortie: Sortie, out: Path, *, progress: Callable[[int, int], None] | No
     n = sortie.scans
     res = SortieResult(mapper_ms=np.zeros(n), radar_ms=np.zeros(n), follow_ms=np.zeros(n),
                        cells_updated=np.zeros(n, dtype=np.int64), scan_period_s=sortie.radar.scan_period_s,
-                       flat_earth_drop_m=world.flat_earth_drop_m)
+                       frame_distortion_m=world.frame_distortion_m, radar_curvature_m=world.radar_curvature_m)
     t_start = time.perf_counter()
     for k in range(n):
         t0 = time.perf_counter()
@@ -281,6 +284,8 @@ def _fly(sortie: Sortie, out: Path, *, progress: Callable[[int, int], None] | No
         if progress is not None:
             progress(k + 1, n)
     res.wall_s = time.perf_counter() - t_start
+    lat, lon, _ = world.route.geodetic((n - 1) * sortie.radar.scan_period_s)
+    res.last_position = (float(lat), float(lon))
     t0 = time.perf_counter()
     res.tiles = world.finish(out / "tiles" if tiles_out else None)
     res.finish_s = time.perf_counter() - t0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from test.helpers import REPO
+from ..helpers import REPO
 
 _PROBE = """
 from radar_sim import radar, truth
@@ -18,6 +18,7 @@ print(*before, len(radar._cast_kernel.signatures), len(truth._sample_raster.sign
 
 
 def test_warm_up_loads_the_ray_caster_and_the_truth_sampler_in_a_fresh_process() -> None:
-    out = subprocess.run([sys.executable, "-c", _PROBE], cwd=REPO, capture_output=True, text=True, timeout=120,
-                         check=True).stdout.split()
+    done = subprocess.run([sys.executable, "-c", _PROBE], cwd=REPO, capture_output=True, text=True,
+                          timeout=120, check=True)
+    out = done.stdout.split()
     assert out == ["0", "0", "1", "1"]
