@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 from radar_sim.radar import RadarConfig, RadarModel
 from radar_sim.route import Route
 from radar_sim.truth import TerrainChange, TruthSurface
-from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
+from terrain_mapping.core.mapper import MapperConfig, PointCarry, TerrainMapper
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.domain.geo import MapFrame
@@ -56,7 +56,8 @@ from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.domain.tile_cache import TileCache, corridor_bounds
 from terrain_mapping.domain.tile_writer import RefinedTile, write_refined_tiles
 
-__all__ = ["MovingMapConfig", "MovingWorld", "Placement"]
+__all__ = ["MapWindow", "MovingMapConfig", "MovingWorld", "Placement", "RadarWindow", "window_grid",
+           "window_half_m"]
 
 logger = logging.getLogger(__name__)
 
@@ -203,165 +204,105 @@ class FlightErrors:
                 "max_abs_error_map_m": self.max_abs_map}
 
 
-@dataclass
-class MovingWorld:
-    """The tiled source, the working window, its truth, radar and mapper, and the write-back store.
+def _carry(old: MapFrame, new: MapFrame) -> PointCarry:
+    """Points from frame ``old`` into frame ``new`` (through lat/lon; z, MSL, unchanged)."""
+    def carry(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
+        lat, lon, _ = old.to_geodetic(xyz[:, 0], xyz[:, 1])
+        x, y, _ = new.to_map(lat, lon)
+        return np.stack([x, y, xyz[:, 2]], axis=1)
 
-    Build it with :meth:`start`; call :meth:`follow` before every scan, :meth:`finish` at the end.
-    """
+    return carry
+
+
+def window_box(grid: PostGrid) -> tuple[float, float, float, float]:
+    """(west, south, east, north) of a window's posts, degrees."""
+    return (grid.west_deg, grid.north_deg - (grid.rows - 1) * grid.dlat_deg,
+            grid.west_deg + (grid.cols - 1) * grid.dlon_deg, grid.north_deg)
+
+
+@dataclass
+class RadarWindow:
+    """The radar's side of a moving world: the truth over the window (source + changes, in the window's
+    frame) and the radar flying the route in that frame. A radar node needs this side only."""
 
     cache: TileCache
-    store: TileLayerStore
     route: Route
     changes: tuple[TerrainChange, ...]
     radar_config: RadarConfig
-    mapper_config: MapperConfig
-    config: MovingMapConfig
+    truth_spacing_m: float
     grid: PostGrid = field(init=False)
-    preload: NDArray[np.float32] = field(init=False)
     truth: TruthSurface = field(init=False)
     radar: RadarModel = field(init=False)
+
+    def place(self, grid: PostGrid) -> None:
+        """Truth, flight and radar of the window ``grid``."""
+        west, south, east, north = window_box(grid)
+        pad = 2.0 * max(self.cache.lattice.dlat_deg, self.cache.lattice.dlon_deg)
+        dem = self.cache.read_window((west - pad, south - pad, east + pad, north + pad),
+                                     max_posts=4 * grid.rows * grid.cols)
+        self.grid = grid
+        self.truth = TruthSurface.for_grid(dem, grid, changes=self.changes, spacing_m=self.truth_spacing_m)
+        self.radar = RadarModel(self.truth, self.route.in_frame(grid.frame), self.radar_config)
+
+
+@dataclass
+class MapWindow:
+    """The mapper's side of a moving world: the window's posts, their source heights, the mapper and the
+    store the posts it leaves are written back to. A mapper node needs this side only: it can follow a
+    radar's re-anchoring from the scans' map origin alone (:func:`window_grid` of that origin and the
+    same half-width gives the same window)."""
+
+    cache: TileCache
+    store: TileLayerStore
+    mapper_config: MapperConfig
+    grid: PostGrid = field(init=False)
+    preload: NDArray[np.float32] = field(init=False)
     mapper: TerrainMapper = field(init=False)
-    placements: list[Placement] = field(default_factory=list)
-    errors: FlightErrors = field(default_factory=FlightErrors)
-
-    @property
-    def half_m(self) -> float:
-        """Half-width of the window, metres: re-anchoring distance + radar range + margin."""
-        return 1000.0 * (self.config.reanchor_km + self.config.margin_km) + self.radar_config.range_max_m
-
-    @property
-    def frame(self) -> MapFrame:
-        """The current ``map`` frame (the window's centre post)."""
-        return self.grid.frame
-
-    @property
-    def frame_distortion_m(self) -> float:
-        """Error of an aircraft-to-point distance of the radar's range at the farthest the mapper sees from
-        the origin (re-anchoring distance + range), metres: the projection's scale error there times it."""
-        d = 1000.0 * self.config.reanchor_km + self.radar_config.range_max_m
-        return (d / _EARTH_RADIUS_M) ** 2 / 6.0 * self.radar_config.range_max_m
-
-    @property
-    def radar_curvature_m(self) -> float:
-        """How far the Earth's surface falls below a straight ray at the radar's range (refraction
-        k = 4/3), metres: the flat-earth radar model's own height error, whatever the frame."""
-        r = self.radar_config.range_max_m
-        return r * r / (2.0 * (4.0 / 3.0) * _EARTH_RADIUS_M)
 
     @classmethod
-    def start(cls, cache: TileCache, store: TileLayerStore, route: Route, *,
-              changes: tuple[TerrainChange, ...] = (), radar_config: RadarConfig | None = None,
-              mapper_config: MapperConfig | None = None, config: MovingMapConfig | None = None
-              ) -> MovingWorld:
-        """The world with its window placed around the route's start."""
-        world = cls(cache=cache, store=store, route=route, changes=tuple(changes),
-                    radar_config=radar_config or RadarConfig(), mapper_config=mapper_config or MapperConfig(),
-                    config=config or MovingMapConfig())
-        if world.frame_distortion_m > _MAX_FRAME_DISTORTION_M:
-            raise ConfigError(f"moving_map.reanchor_km = {world.config.reanchor_km} with a radar range of "
-                              f"{world.radar_config.range_max_m:.0f} m lets the frame distort distances by "
-                              f"{world.frame_distortion_m:.1f} m (allowed {_MAX_FRAME_DISTORTION_M} m); "
-                              "re-anchor more often")
-        t0 = time.perf_counter()
-        lat, lon, _ = route.geodetic(0.0)
-        grid = window_grid(float(lat), float(lon), world.half_m)
-        world._place(grid)
-        world.mapper = TerrainMapper(world.grid_layers(grid)["elevation"], grid.cells_of_xy,
-                                     world.mapper_config, fractional_lookup=grid.fractional_cells_of_xy)
-        world.placements.append(Placement(scan_id=0, grid=grid, lattice_origin=_lattice_origin(grid),
-                                          seconds=time.perf_counter() - t0, written_posts=0))
-        return world
+    def start(cls, cache: TileCache, store: TileLayerStore, grid: PostGrid, *,
+              mapper_config: MapperConfig) -> MapWindow:
+        """The mapper on window ``grid`` (its stored layers, else the source)."""
+        side = cls(cache=cache, store=store, mapper_config=mapper_config)
+        side.grid = grid
+        side.preload = cache.heights_at_posts(grid)
+        side.mapper = TerrainMapper(side.stored_layers(grid)["elevation"], grid.cells_of_xy, mapper_config,
+                                    fractional_lookup=grid.fractional_cells_of_xy)
+        return side
 
-    # ------------------------------------------------------------------ placing the window
-    def grid_layers(self, grid: PostGrid) -> dict[str, NDArray[np.float32]]:
-        """The layers of ``grid`` as stored: written-back posts from the store, the source elsewhere."""
+    def stored_layers(self, grid: PostGrid) -> dict[str, NDArray[np.float32]]:
+        """The layers of ``grid`` (whose source heights are :attr:`preload`) as stored: written-back posts
+        from the store, the source elsewhere."""
         stored = self.store.read(grid)
         have = np.isfinite(stored["update_count"])
-        elevation = np.where(have, stored["elevation"], self.preload).astype(np.float32)
-        out = {"elevation": elevation}
+        out = {"elevation": np.where(have, stored["elevation"], self.preload).astype(np.float32)}
         for name in LAYER_NAMES[1:]:
             out[name] = np.where(have, stored[name], np.nan).astype(np.float32)
         return out
 
-    def _place(self, grid: PostGrid) -> None:
-        """Source, truth, flight and radar of the window ``grid`` (the mapper is moved by the caller)."""
-        west, east = grid.west_deg, grid.west_deg + (grid.cols - 1) * grid.dlon_deg
-        north, south = grid.north_deg, grid.north_deg - (grid.rows - 1) * grid.dlat_deg
-        box = (west, south, east, north)
-        self.cache.evict_outside(box)
-        self.cache.ensure(box)
-        self.grid = grid
-        self.preload = self.cache.heights_at_posts(grid)
-        pad = 2.0 * max(self.cache.lattice.dlat_deg, self.cache.lattice.dlon_deg)
-        dem = self.cache.read_window((west - pad, south - pad, east + pad, north + pad),
-                                     max_posts=4 * grid.rows * grid.cols)
-        self.truth = TruthSurface.for_grid(dem, grid, changes=self.changes,
-                                           spacing_m=self.config.truth_spacing_m)
-        self.radar = RadarModel(self.truth, self.route.in_frame(grid.frame), self.radar_config)
-
-    def _carry(self, old: MapFrame, new: MapFrame):  # type: ignore[no-untyped-def]
-        def carry(xyz: NDArray[np.float64]) -> NDArray[np.float64]:
-            lat, lon, _ = old.to_geodetic(xyz[:, 0], xyz[:, 1])
-            x, y, _ = new.to_map(lat, lon)
-            return np.stack([x, y, xyz[:, 2]], axis=1)
-
-        return carry
-
-    def _evaluate(self, block: Block) -> None:
-        r0, r1, c0, c1 = block
-        count = self.mapper.map.update_count[r0:r1, c0:c1]
-        rr, cc = np.nonzero(count > 0)
-        if rr.size == 0:
-            return
-        rr, cc = rr + r0, cc + c0
-        x, y = self.grid.xy_of_cells(rr, cc)
-        self.errors.add(self.preload[rr, cc], self.mapper.map.elevation[rr, cc], self.truth.height(x, y))
-
     def write_back(self, blocks: list[Block]) -> int:
-        """Write ``blocks`` of the current window to the store (and score their updated posts)."""
+        """Write ``blocks`` of the window to the store; returns the posts written."""
         layers = self.mapper.map.layers()
-        written = 0
-        for b in blocks:
-            self._evaluate(b)
-            written += self.store.write(self.grid, layers, b)
-        return written
+        return sum(self.store.write(self.grid, layers, b) for b in blocks)
 
-    def follow(self, scan_id: int) -> Placement | None:
-        """Before scan ``scan_id``: move the window if the aircraft is ``reanchor_km`` from the origin."""
-        t = scan_id * self.radar_config.scan_period_s
-        lat, lon, _ = self.route.geodetic(t)
-        x, y, _ = self.frame.to_map(float(lat), float(lon))
-        if math.hypot(float(x), float(y)) <= 1000.0 * self.config.reanchor_km:
-            return None
-        t0 = time.perf_counter()
-        old_grid, old_frame = self.grid, self.frame
-        new_grid = window_grid(float(lat), float(lon), self.half_m)
-        (oi, oj), (ni, nj) = _lattice_origin(old_grid), _lattice_origin(new_grid)
+    def departing(self, grid: PostGrid) -> list[Block]:
+        """The blocks of the current window that ``grid`` does not hold."""
+        (oi, oj), (ni, nj) = _lattice_origin(self.grid), _lattice_origin(grid)
         dr, dc = ni - oi, nj - oj
-        written = self.write_back(_outside((0, old_grid.rows, 0, old_grid.cols),
-                                           (dr, dr + new_grid.rows, dc, dc + new_grid.cols)))
-        self._place(new_grid)
-        self.mapper.move(offset=(dr, dc), layers=self.grid_layers(new_grid), preload=self.preload,
-                         cell_lookup=new_grid.cells_of_xy, fractional_lookup=new_grid.fractional_cells_of_xy,
-                         carry=self._carry(old_frame, new_grid.frame))
-        _release_freed_heap()
-        placement = Placement(scan_id=scan_id, grid=new_grid, lattice_origin=(ni, nj),
-                              seconds=time.perf_counter() - t0, written_posts=written)
-        self.placements.append(placement)
-        logger.info("scan %d: map re-anchored at (%.5f, %.5f), %d x %d posts, %d posts written back, %.2f s",
-                    scan_id, float(lat), float(lon), new_grid.rows, new_grid.cols, written, placement.seconds)
-        return placement
+        return _outside((0, self.grid.rows, 0, self.grid.cols), (dr, dr + grid.rows, dc, dc + grid.cols))
 
-    def ahead(self, scan_id: int) -> None:
-        """Page in the tiles the radar will need next (the corridor ahead), within the budget."""
-        t = scan_id * self.radar_config.scan_period_s
-        lat, lon, _ = self.route.geodetic(t)
-        heading = self.route.heading_deg(t)
-        # the next window reaches half_m beyond the next re-anchoring point, reanchor_km ahead
-        ahead = self.half_m + 1000.0 * self.config.reanchor_km
-        self.cache.ensure(corridor_bounds(float(lat), float(lon), float(heading), ahead_m=ahead,
-                                          half_width_m=self.half_m))
+    def move_to(self, grid: PostGrid) -> int:
+        """Move the map to window ``grid`` and its frame: write back what it leaves, take the stored layers
+        (else the source) of what it enters, carry the mapper's points and models. Returns the posts
+        written back."""
+        written = self.write_back(self.departing(grid))
+        (oi, oj), (ni, nj) = _lattice_origin(self.grid), _lattice_origin(grid)
+        old_frame = self.grid.frame
+        self.grid, self.preload = grid, self.cache.heights_at_posts(grid)
+        self.mapper.move(offset=(ni - oi, nj - oj), layers=self.stored_layers(grid), preload=self.preload,
+                         cell_lookup=grid.cells_of_xy, fractional_lookup=grid.fractional_cells_of_xy,
+                         carry=_carry(old_frame, grid.frame))
+        return written
 
     def finish(self, out_dir: str | Path | None) -> tuple[RefinedTile, ...]:
         """Write the window back, then every cell the window covered as refined tiles (DTED Level 2 +
@@ -384,3 +325,153 @@ class MovingWorld:
                                            cells=((south, west),))
         return tuple(written)
 
+
+@dataclass
+class MovingWorld:
+    """The tiled source, the window following the aircraft with its radar side and its map side, and how
+    the map fared against the truth (the pure loop has both sides; a node would have one).
+
+    Build it with :meth:`start`; call :meth:`follow` before every scan, :meth:`finish` at the end.
+    """
+
+    cache: TileCache
+    route: Route
+    radar_config: RadarConfig
+    config: MovingMapConfig
+    radar_side: RadarWindow
+    map_side: MapWindow
+    placements: list[Placement] = field(default_factory=list)
+    errors: FlightErrors = field(default_factory=FlightErrors)
+
+    # the current window, its truth, radar, preload and mapper
+    @property
+    def grid(self) -> PostGrid:
+        return self.map_side.grid
+
+    @property
+    def frame(self) -> MapFrame:
+        """The current ``map`` frame (the window's centre post)."""
+        return self.map_side.grid.frame
+
+    @property
+    def truth(self) -> TruthSurface:
+        return self.radar_side.truth
+
+    @property
+    def radar(self) -> RadarModel:
+        return self.radar_side.radar
+
+    @property
+    def preload(self) -> NDArray[np.float32]:
+        return self.map_side.preload
+
+    @property
+    def mapper(self) -> TerrainMapper:
+        return self.map_side.mapper
+
+    @property
+    def half_m(self) -> float:
+        """Half-width of the window, metres: re-anchoring distance + radar range + margin."""
+        return window_half_m(self.config, self.radar_config)
+
+    @property
+    def frame_distortion_m(self) -> float:
+        """Error of an aircraft-to-point distance of the radar's range at the farthest the mapper sees from
+        the origin (re-anchoring distance + range), metres: the projection's scale error there times it."""
+        d = 1000.0 * self.config.reanchor_km + self.radar_config.range_max_m
+        return (d / _EARTH_RADIUS_M) ** 2 / 6.0 * self.radar_config.range_max_m
+
+    @property
+    def radar_curvature_m(self) -> float:
+        """How far the Earth's surface falls below a straight ray at the radar's range (refraction
+        k = 4/3), metres: the flat-earth radar model's own height error, whatever the frame."""
+        r = self.radar_config.range_max_m
+        return r * r / (2.0 * (4.0 / 3.0) * _EARTH_RADIUS_M)
+
+    @classmethod
+    def start(cls, cache: TileCache, store: TileLayerStore, route: Route, *,
+              changes: tuple[TerrainChange, ...] = (), radar_config: RadarConfig | None = None,
+              mapper_config: MapperConfig | None = None, config: MovingMapConfig | None = None
+              ) -> MovingWorld:
+        """The world with its window placed around the route's start.
+
+        Raises
+        ------
+        ConfigError
+            The re-anchoring distance and the radar's range let the frame distort distances by more than
+            :data:`_MAX_FRAME_DISTORTION_M`.
+        """
+        radar_config, config = radar_config or RadarConfig(), config or MovingMapConfig()
+        t0 = time.perf_counter()
+        lat, lon, _ = route.geodetic(0.0)
+        grid = window_grid(float(lat), float(lon), window_half_m(config, radar_config))
+        radar_side = RadarWindow(cache=cache, route=route, changes=tuple(changes), radar_config=radar_config,
+                                 truth_spacing_m=config.truth_spacing_m)
+        map_side = MapWindow(cache=cache, store=store, mapper_config=mapper_config or MapperConfig())
+        world = cls(cache=cache, route=route, radar_config=radar_config, config=config, radar_side=radar_side,
+                    map_side=map_side)
+        if world.frame_distortion_m > _MAX_FRAME_DISTORTION_M:
+            raise ConfigError(f"moving_map.reanchor_km = {config.reanchor_km} with a radar range of "
+                              f"{radar_config.range_max_m:.0f} m lets the frame distort distances by "
+                              f"{world.frame_distortion_m:.1f} m (allowed {_MAX_FRAME_DISTORTION_M} m); "
+                              "re-anchor more often")
+        cache.ensure(window_box(grid))
+        world.map_side = MapWindow.start(cache, store, grid, mapper_config=map_side.mapper_config)
+        radar_side.place(grid)
+        world.placements.append(Placement(scan_id=0, grid=grid, lattice_origin=_lattice_origin(grid),
+                                          seconds=time.perf_counter() - t0, written_posts=0))
+        return world
+
+    def _score(self, blocks: list[Block]) -> None:
+        """Add the updated posts of ``blocks`` of the current window to :attr:`errors`."""
+        side = self.map_side
+        for r0, r1, c0, c1 in blocks:
+            rr, cc = np.nonzero(side.mapper.map.update_count[r0:r1, c0:c1] > 0)
+            if rr.size:
+                rr, cc = rr + r0, cc + c0
+                x, y = side.grid.xy_of_cells(rr, cc)
+                self.errors.add(side.preload[rr, cc], side.mapper.map.elevation[rr, cc],
+                                self.truth.height(x, y))
+
+    def follow(self, scan_id: int) -> Placement | None:
+        """Before scan ``scan_id``: move the window if the aircraft is ``reanchor_km`` from the origin."""
+        t = scan_id * self.radar_config.scan_period_s
+        lat, lon, _ = self.route.geodetic(t)
+        x, y, _ = self.frame.to_map(float(lat), float(lon))
+        if math.hypot(float(x), float(y)) <= 1000.0 * self.config.reanchor_km:
+            return None
+        t0 = time.perf_counter()
+        grid = window_grid(float(lat), float(lon), self.half_m)
+        self._score(self.map_side.departing(grid))  # scored with the truth they were mapped against
+        box = window_box(grid)
+        self.cache.evict_outside(box)
+        self.cache.ensure(box)
+        written = self.map_side.move_to(grid)
+        self.radar_side.place(grid)
+        _release_freed_heap()
+        placement = Placement(scan_id=scan_id, grid=grid, lattice_origin=_lattice_origin(grid),
+                              seconds=time.perf_counter() - t0, written_posts=written)
+        self.placements.append(placement)
+        logger.info("scan %d: map re-anchored at (%.5f, %.5f), %d x %d posts, %d posts written back, %.2f s",
+                    scan_id, float(lat), float(lon), grid.rows, grid.cols, written, placement.seconds)
+        return placement
+
+    def ahead(self, scan_id: int) -> None:
+        """Page in the tiles the radar will need next (the corridor ahead), within the budget."""
+        t = scan_id * self.radar_config.scan_period_s
+        lat, lon, _ = self.route.geodetic(t)
+        heading = self.route.heading_deg(t)
+        # the next window reaches half_m beyond the next re-anchoring point, reanchor_km ahead
+        ahead = self.half_m + 1000.0 * self.config.reanchor_km
+        self.cache.ensure(corridor_bounds(float(lat), float(lon), float(heading), ahead_m=ahead,
+                                          half_width_m=self.half_m))
+
+    def finish(self, out_dir: str | Path | None) -> tuple[RefinedTile, ...]:
+        """Score the window's updated posts, then :meth:`MapWindow.finish`."""
+        self._score([(0, self.grid.rows, 0, self.grid.cols)])
+        return self.map_side.finish(out_dir)
+
+
+def window_half_m(config: MovingMapConfig, radar: RadarConfig) -> float:
+    """Half-width of the window, metres: re-anchoring distance + margin + the radar's range."""
+    return 1000.0 * (config.reanchor_km + config.margin_km) + radar.range_max_m
