@@ -239,6 +239,12 @@ _CHUNK_INDEX_BYTES = 9 + 32 + 4 + 10 + 8 + 4 + 16
 #: rosbag2 metadata (written twice: in the MCAP and as metadata.yaml) with the run's custom data.
 RESERVE_BASE_BYTES = 64 * 1024
 _RESERVE_NAME = ".space-reserve"
+#: Beside the MCAP file while it is written: the chunk index records of the summary, one per message.
+_CHUNK_INDEX_SPOOL = ".chunk-index"
+#: Bytes of the chunk index spool copied into the summary per read.
+_SPOOL_BLOCK = 1 << 20
+#: Bytes of a bag checked per CRC step (each a copy out of the file's mmap).
+_CRC_BLOCK = 16 << 20
 
 
 def _record(op: int, body: bytes) -> bytes:
@@ -268,6 +274,8 @@ class ChunkPerMessageStorage:
     pinned to one message (its topic and time), a reader skipping damage loses only that message, and
     nothing waits in memory for a chunk to fill, so a write error or a kill costs no accepted message.
     It costs ~200 bytes a message (chunk header, message index, chunk index), under 1 % of a scan.
+    The summary's chunk index records (one per message) wait in a spool file beside the bag rather than
+    in memory, so a recording's memory stays flat however long it runs (~1 kB per scan otherwise).
 
     Writes are positional (``os.pwrite`` at the end of the last complete record), so a failed write is
     simply overwritten or cut off at close: the file never holds half a message. Beside the MCAP file a
@@ -280,7 +288,9 @@ class ChunkPerMessageStorage:
             raise BagError(f"{type(self).__name__} writes uncompressed chunks; got compression {compression}")
         self.path = path / f"{path.name}.mcap"
         self._reserve_path = path / _RESERVE_NAME
+        self._spool_path = path / _CHUNK_INDEX_SPOOL
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._spool_fd: int | None = None
         self._reserve_fd: int | None = None
         self._reserve_bytes = 0
         #: Bytes the rosbag2 metadata (with custom data) will take; set by :class:`BagWriter`.
@@ -289,12 +299,14 @@ class ChunkPerMessageStorage:
         self._data_crc = 0
         self._schemas: dict[str, tuple[int, bytes]] = {}
         self._channels: list[bytes] = []
-        self._chunk_indexes: list[bytes] = []
+        self._chunks = 0  # messages written, one chunk each; their chunk indexes are in the spool
+        self._spool_bytes = 0
         self._counts: dict[int, int] = {}
         self._start_ns = 2**63 - 1
         self._end_ns = 0
         self._closed = False
         try:
+            self._spool_fd = os.open(self._spool_path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
             self._append(_MAGIC + _record(_OP_HEADER, _string("ros2") + _string("terrain_mapping")))
             self._keep_reserve()
         except BaseException:
@@ -306,7 +318,7 @@ class ChunkPerMessageStorage:
         """An upper bound on what :meth:`close` and the metadata.yaml after it will write (bytes)."""
         schemas = sum(len(rec) for _, rec in self._schemas.values())
         channels = sum(len(rec) for rec in self._channels)
-        chunk_indexes = _CHUNK_INDEX_BYTES * (len(self._chunk_indexes) + 1)
+        chunk_indexes = _CHUNK_INDEX_BYTES * (self._chunks + 1)
         stats = 64 + 10 * len(self._counts)
         return RESERVE_BASE_BYTES + 2 * self.metadata_bytes + 2 * (schemas + channels + chunk_indexes + stats)
 
@@ -335,6 +347,12 @@ class ChunkPerMessageStorage:
         self._pos += len(data)
         self._data_crc = crc32(data, self._data_crc)
 
+    def _drop_spool(self) -> None:
+        fd, self._spool_fd = self._spool_fd, None
+        if fd is not None:
+            os.close(fd)
+        self._spool_path.unlink(missing_ok=True)
+
     # -- the StorageWriter protocol -----------------------------------------------------------------
     def add_msgtype(self, connection: Connection) -> None:
         """Register the schema of ``connection.msgtype`` (written at once, outside any chunk)."""
@@ -360,7 +378,7 @@ class ChunkPerMessageStorage:
         self._keep_reserve()
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Write one message as its own chunk; all or nothing.
+        """Write one message as its own chunk, and its chunk index to the spool; all or nothing.
 
         Raises
         ------
@@ -382,11 +400,7 @@ class ChunkPerMessageStorage:
             )
             index = _record(_OP_MESSAGE_INDEX, struct.pack("<HIQQ", cid, 16, timestamp, 0))
             chunk_start = self._pos
-            self._append(chunk + index)
-        except OSError as exc:
-            raise BagWriteError(f"cannot write to {self.path}: {exc.strerror or exc}") from exc
-        self._chunk_indexes.append(
-            _record(
+            chunk_index = _record(
                 _OP_CHUNK_INDEX,
                 struct.pack("<QQQQ", timestamp, timestamp, chunk_start, len(chunk))
                 + struct.pack("<IHQ", 10, cid, chunk_start + len(chunk))
@@ -394,7 +408,15 @@ class ChunkPerMessageStorage:
                 + _string("")
                 + struct.pack("<QQ", len(message), len(message)),
             )
-        )
+            assert self._spool_fd is not None  # open until close or abort
+            # The spool first: a message whose index cannot be kept is not written (a failed chunk write
+            # after it leaves the spool's tail unused, overwritten by the next index).
+            _pwrite_all(self._spool_fd, chunk_index, self._spool_bytes)
+            self._append(chunk + index)
+        except OSError as exc:
+            raise BagWriteError(f"cannot write to {self.path}: {exc.strerror or exc}") from exc
+        self._spool_bytes += len(chunk_index)
+        self._chunks += 1
         self._counts[cid] = seq
         self._start_ns = min(self._start_ns, timestamp)
         self._end_ns = max(self._end_ns, timestamp)
@@ -416,55 +438,76 @@ class ChunkPerMessageStorage:
         try:
             self._release_reserve()
             self._write_summary(_as_jazzy(metadata))
+            self._drop_spool()
         except OSError as exc:
             raise BagWriteError(f"cannot close {self.path}: {exc.strerror or exc}") from exc
 
+    def _spooled_chunk_indexes(self) -> Iterator[bytes]:
+        """The chunk index records written so far, in order, in blocks of :data:`_SPOOL_BLOCK` bytes."""
+        assert self._spool_fd is not None
+        offset = 0
+        while offset < self._spool_bytes:
+            block = os.pread(self._spool_fd, min(_SPOOL_BLOCK, self._spool_bytes - offset), offset)
+            if not block:  # pragma: no cover - the spool holds what was written to it
+                raise OSError(errno.EIO, f"the chunk index spool {self._spool_path} ends early")
+            offset += len(block)
+            yield block
+
     def _write_summary(self, metadata: str) -> None:
+        """The metadata record, the data end, the summary (its chunk indexes copied from the spool block by
+        block, so closing takes no memory in proportion to the bag either) and the footer."""
         meta_start = self._pos
         meta_map = _string("serialized_metadata") + _string(metadata)
         self._append(_record(_OP_METADATA, _string("rosbag2") + struct.pack("<I", len(meta_map)) + meta_map))
         meta_len = self._pos - meta_start
-        data_end = _record(_OP_DATA_END, struct.pack("<I", self._data_crc))
-        summary_start = self._pos + len(data_end)
-        groups: list[tuple[int, bytes]] = [
-            (_OP_SCHEMA, b"".join(rec for _, rec in self._schemas.values())),
-            (_OP_CHANNEL, b"".join(self._channels)),
-            (_OP_CHUNK_INDEX, b"".join(self._chunk_indexes)),
-            (_OP_METADATA_INDEX, _record(_OP_METADATA_INDEX, struct.pack("<QQ", meta_start, meta_len)
-                                         + _string("rosbag2"))),
-        ]
-        start, end = (self._start_ns, self._end_ns) if self._chunk_indexes else (0, 0)
+        self._append(_record(_OP_DATA_END, struct.pack("<I", self._data_crc)))
+        summary_start = self._pos
+        start, end = (self._start_ns, self._end_ns) if self._chunks else (0, 0)
         counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in sorted(self._counts.items()))
         stats = _record(
             _OP_STATISTICS,
             struct.pack("<QHIIIIQQ", sum(self._counts.values()), len(self._schemas), len(self._channels),
-                        0, 1, len(self._chunk_indexes), start, end)
+                        0, 1, self._chunks, start, end)
             + struct.pack("<I", len(counts)) + counts,
         )
-        groups.append((_OP_STATISTICS, stats))
-        summary = bytearray()
+        groups: list[tuple[int, int, Iterable[bytes]]] = [  # opcode, length, its bytes in parts
+            (_OP_SCHEMA, *_parts(rec for _, rec in self._schemas.values())),
+            (_OP_CHANNEL, *_parts(self._channels)),
+            (_OP_CHUNK_INDEX, self._spool_bytes, self._spooled_chunk_indexes()),
+            (_OP_METADATA_INDEX, *_parts([_record(_OP_METADATA_INDEX, struct.pack("<QQ", meta_start, meta_len)
+                                                  + _string("rosbag2"))])),
+            (_OP_STATISTICS, *_parts([stats])),
+        ]
+        summary_crc = 0
         offsets = bytearray()
-        for op, group in groups:
-            if group:
-                offsets += _record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, summary_start + len(summary),
-                                                                   len(group)))
-                summary += group
-        summary_offset_start = summary_start + len(summary)
-        summary += offsets
+        for op, length, parts in groups:
+            if length:
+                offsets += _record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, self._pos, length))
+                for part in parts:
+                    self._append(part)
+                    summary_crc = crc32(part, summary_crc)
+        summary_offset_start = self._pos
         footer_head = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
-        summary_crc = crc32(footer_head, crc32(bytes(summary)))
-        self._append(data_end + bytes(summary) + footer_head + struct.pack("<I", summary_crc) + _MAGIC)
+        summary_crc = crc32(footer_head, crc32(bytes(offsets), summary_crc))
+        self._append(bytes(offsets) + footer_head + struct.pack("<I", summary_crc) + _MAGIC)
         # A failed write may have left bytes after the last complete record: cut them off.
         os.ftruncate(self._fd, self._pos)
         os.close(self._fd)
         self._closed = True
 
     def abort(self) -> None:
-        """Close the file without a summary (the bag is unreadable) and drop the reserve."""
+        """Close the file without a summary (the bag is unreadable) and drop the reserve and the spool."""
         if not self._closed:
             self._closed = True
             os.close(self._fd)
         self._release_reserve()
+        self._drop_spool()
+
+
+def _parts(records: Iterable[bytes]) -> tuple[int, list[bytes]]:
+    """``records`` as a summary group: its length in bytes and its parts."""
+    parts = list(records)
+    return sum(len(p) for p in parts), parts
 
 
 class BagWriter(Writer):
@@ -627,6 +670,15 @@ def _chunk_problem(buf: Any, index: tuple[int, ...], channels: dict[int, str]) -
     return None, bool(crc)
 
 
+def _crc_of(buf: Any, start: int, end: int) -> int:
+    """CRC-32 of ``buf[start:end]`` (an mmap), block by block: a slice of an mmap is a copy, and the data
+    section of a long recording is gigabytes."""
+    crc = 0
+    for i in range(start, end, _CRC_BLOCK):
+        crc = crc32(buf[i : min(end, i + _CRC_BLOCK)], crc)
+    return crc
+
+
 def _check_mcap(path: Path) -> BagCheck:
     """Check one MCAP file: header, footer, summary CRC, and every chunk listed in the summary."""
     notes: list[str] = []
@@ -641,7 +693,7 @@ def _check_mcap(path: Path) -> BagCheck:
             op, n, summary_start, _offsets_start, summary_crc = struct.unpack_from("<BQQQI", buf, footer)
             if op != _OP_FOOTER or n != 20 or not 0 < summary_start <= footer:
                 return BagCheck(path, (BagDamage(path, "the MCAP footer or its summary offset is damaged"),))
-            if summary_crc and crc32(buf[summary_start : footer + 1 + 8 + 16]) != summary_crc:
+            if summary_crc and _crc_of(buf, summary_start, footer + 1 + 8 + 16) != summary_crc:
                 return BagCheck(path, (BagDamage(path, "the bag's index (MCAP summary) fails its CRC"),))
             if not summary_crc:
                 notes.append("the summary has no CRC")
@@ -651,7 +703,7 @@ def _check_mcap(path: Path) -> BagCheck:
             data_end = summary_start - 13
             if result.ok and data_end > 0:
                 op, n, data_crc = struct.unpack_from("<BQI", buf, data_end)
-                if op == _OP_DATA_END and n == 4 and data_crc and crc32(buf[:data_end]) != data_crc:
+                if op == _OP_DATA_END and n == 4 and data_crc and _crc_of(buf, 0, data_end) != data_crc:
                     note = "bytes between the messages (message indexes) fail the data CRC; messages intact"
                     log.warning("bag %s: %s", path, note)
                     result = dataclasses.replace(result, notes=(*result.notes, note))
