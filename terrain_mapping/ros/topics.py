@@ -35,7 +35,10 @@ command, ``/tf``,                                             scan: 25 s at 4 Hz
 
 That is the ``publisher`` profile, which bags record as offered (rosbag2's ``offered_qos_profiles``)
 and the player offers again. Readers: the ``recorder`` (and the live view) asks for each publisher's
-reliability and durability, with a deep queue (100; 1 for the latched map); the ``loop`` links of the
+reliability and durability, with a deeper queue than any publisher keeps (:data:`RECORDER_DEPTH`;
+:data:`RECORDER_LATCHED_DEPTH` for the latched topics): the lockstep loop does not wait for the recorder,
+and a keep-last reader that falls a queue behind loses the oldest message even on a reliable topic,
+so its queue is what a recorder that lags (a busy machine) can catch up from; the ``loop`` links of the
 lockstep cycle (the controller's stats, the radar's commands) read transient local, or scan 0's stats
 could beat discovery and stall the loop; a plain ``subscriber`` is volatile, so it matches any
 publisher (a real radar driver included) and never processes a message twice. ``radar/points`` is best
@@ -78,6 +81,8 @@ __all__ = [
     "QOS_ROLES",
     "RADAR_POINTS",
     "RADAR_SCAN",
+    "RECORDER_DEPTH",
+    "RECORDER_LATCHED_DEPTH",
     "ROOT_NAMESPACE",
     "SAVE_MAP_SERVICE",
     "SENSOR_DATA_DEPTH",
@@ -161,6 +166,12 @@ HISTORY_DEPTH = 100
 SENSOR_DATA_DEPTH = 5
 #: Reports of a node's health kept for late joiners (at most 1 Hz: the last 10 s).
 DIAGNOSTICS_DEPTH = 10
+#: The recorder's queue of a topic (the live view's too): a lockstep graph runs 50–100 scans/s here, so
+#: the recorder may lag 10 s before it loses a message (~1 kB each, so ~10 MB at worst while it lags).
+RECORDER_DEPTH = 1000
+#: ... and of a latched topic: the map comes at most once per second of flight (every 4 scans), ~0.4 MB
+#: a message in each form, so 10 is 40 scans of lag for 8 MB at worst.
+RECORDER_LATCHED_DEPTH = 10
 
 QosRole = Literal["publisher", "subscriber", "loop", "recorder"]
 QOS_ROLES: tuple[QosRole, ...] = get_args(QosRole)
@@ -296,17 +307,18 @@ def qos_settings(
     if role not in QOS_ROLES:
         raise ValueError(f"role must be one of {', '.join(QOS_ROLES)}; got {role!r}")
     key = graph_topic(topic, namespace) or topic
+    recorder = role == "recorder"
     if key in BEST_EFFORT_TOPICS:
-        default = HISTORY_DEPTH if role == "recorder" else SENSOR_DATA_DEPTH
+        default = RECORDER_DEPTH if recorder else SENSOR_DATA_DEPTH
         return QosSettings(depth=depth if depth is not None else default, transient_local=False,
                            reliable=False)
     latched = key in LATCHED_TOPICS
     if latched:
-        default = 1
+        default = RECORDER_LATCHED_DEPTH if recorder else 1
     elif key == DIAGNOSTICS and role == "publisher":
         default = DIAGNOSTICS_DEPTH
     else:
-        default = HISTORY_DEPTH
+        default = RECORDER_DEPTH if recorder else HISTORY_DEPTH
     return QosSettings(
         depth=depth if depth is not None else default,
         transient_local=role != "subscriber" or latched,

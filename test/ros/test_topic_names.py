@@ -85,7 +85,7 @@ def test_the_points_are_sensor_data_for_every_role():
         settings = topics.qos_settings(topics.RADAR_POINTS, role=role)
         assert not settings.reliable and not settings.transient_local, role
     # the recorder's queue stays deep: it is local, and keeps a busy executor from overwriting clouds
-    assert topics.qos_settings(topics.RADAR_POINTS, role="recorder").depth == topics.HISTORY_DEPTH
+    assert topics.qos_settings(topics.RADAR_POINTS, role="recorder").depth == topics.RECORDER_DEPTH
     # the role of a resolved name is its graph topic's
     assert topics.qos_settings("/uav1/radar/points", namespace="/uav1") == topics.qos_settings(
         topics.RADAR_POINTS)
