@@ -33,7 +33,10 @@ Completion. A lockstep run is over when the recorder holds one message per scan 
 but the best-effort ones (``radar/points``): those are then waited for at most
 :data:`BEST_EFFORT_GRACE_S` more, and what did not come is counted in :attr:`GraphRun.messages_lost`
 (the radar publishes one cloud per scan, so what is lost is the recorded scans less the recorded clouds).
-A lost cloud can neither hang a run nor fail it.
+A lost cloud can neither hang a run nor fail it. A lost reliable message (a recorder that fell further
+behind than its queue, on a very busy machine) cannot hang it either: once the recording has not grown
+for :data:`LOCKSTEP_STALL_S` while it lacks messages, the run fails with a :class:`GraphError` naming the
+topics short of their count, instead of waiting for its deadline.
 
 The run's record is then read back from the bag, so metrics do not depend on the layout. The bag's log
 times are the run's sim time (the radar's ``/clock``, from the scenario's ``start_time``), so it plays
@@ -82,8 +85,8 @@ from terrain_mapping.ros.topics import node_fqn, resolve
 if TYPE_CHECKING:
     from terrain_mapping.app.foxglove_live import LiveView
 
-__all__ = ["BEST_EFFORT_GRACE_S", "DomainWatch", "GraphError", "GraphRun", "domain_in_use", "free_domain_id",
-           "messages_lost", "run_graph"]
+__all__ = ["BEST_EFFORT_GRACE_S", "LOCKSTEP_STALL_S", "DomainWatch", "GraphError", "GraphRun",
+           "domain_in_use", "free_domain_id", "messages_lost", "run_graph"]
 
 log = logging.getLogger(__name__)
 
@@ -128,6 +131,11 @@ LISTEN_FIRST_S = 0.3
 #: How long a lockstep run waits for the last best-effort messages once the reliable ones are all in (s):
 #: they come with their scan, so a cloud still missing then was lost.
 BEST_EFFORT_GRACE_S = 1.0
+
+#: How long a lockstep run waits for the recording to grow, once the radar has started, before it fails
+#: (s): a scan takes milliseconds, and a node that stops answering is reported sooner (the radar gives
+#: up after its ``sim.command_timeout_s``, 30 s), so a recording this still has lost a message.
+LOCKSTEP_STALL_S = 60.0
 
 #: Domains a run may pick for itself: 0 stays the default domain of everything else on the machine, and
 #: up to 101 every RTPS port (7400 + 250 d + ...) stays below Linux's ephemeral range (32768 and up).
@@ -434,7 +442,11 @@ def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watc
     recorder = watch.recorder
     deadline = time.monotonic() + timeout_s
     last = -1
-    stats = plan.name(topics.MAPPER_STATS)
+    stats, scan = plan.name(topics.MAPPER_STATS), plan.name(topics.RADAR_SCAN)
+    per_scan = [plan.name(t) for t in topics.PER_SCAN_TOPICS]
+    reliable = [plan.name(t) for t in topics.PER_SCAN_TOPICS if t not in topics.BEST_EFFORT_TOPICS]
+    recorded: list[int] = []
+    grew = time.monotonic()
     while not _finished(recorder.counts, scans, plan.namespace):
         watch.check()
         executor.spin_once(timeout_sec=0.05)
@@ -442,7 +454,19 @@ def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watc
         if progress is not None and done != last:
             progress(min(done, scans), scans)
             last = done
-        if time.monotonic() > deadline:
+        now = time.monotonic()
+        counts = [recorder.counts[t] for t in per_scan]
+        if counts != recorded:
+            recorded, grew = counts, now
+        elif recorder.counts[scan] > 0 and now - grew > LOCKSTEP_STALL_S:
+            short = ", ".join(f"{t} {recorder.counts[t]} of {scans}" for t in reliable
+                              if recorder.counts[t] < scans)
+            raise GraphError(
+                f"the recording has not grown for {LOCKSTEP_STALL_S:.0f} s and lacks messages ({short}): "
+                "the recorder lost them (it fell further behind the graph than its queue), or a node stopped "
+                "answering; the bag is closed at its last message"
+            )
+        if now > deadline:
             raise GraphError(
                 f"the graph did not finish {scans} scans within {timeout_s:.0f} s "
                 f"(received {recorder.counts})"

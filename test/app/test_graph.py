@@ -181,6 +181,36 @@ def test_a_lost_best_effort_cloud_neither_hangs_nor_fails_a_lockstep_run_and_is_
     assert graph.messages_lost(counts) == run.messages_lost
 
 
+class FixLosingRecorder(graph.BagRecorder):
+    """A recorder that never gets the 5th aircraft fix, as one that fell further behind than its queue."""
+
+    def _on_message(self, topic, data):
+        self.seen = getattr(self, "seen", 0) + (topic == bag_topics.AIRCRAFT_FIX)
+        if topic == bag_topics.AIRCRAFT_FIX and self.seen == 5:
+            return
+        super()._on_message(topic, data)
+
+
+def test_a_lost_reliable_message_fails_a_lockstep_run_naming_it_instead_of_hanging_to_its_deadline(
+    scenario, terrain, tmp_path, monkeypatch
+):
+    short = scenario.with_overrides(scans=8)
+    monkeypatch.setattr(graph, "BagRecorder", FixLosingRecorder)
+    monkeypatch.setattr(graph, "LOCKSTEP_STALL_S", 2.0)
+    t0 = time.monotonic()
+    with pytest.raises(GraphError, match="has not grown for 2 s") as info:
+        run_graph(short, tmp_path, world=build_world(short, terrain=terrain), timeout_s=120)
+    assert time.monotonic() - t0 < 60
+    assert f"{bag_topics.AIRCRAFT_FIX} 7 of 8" in str(info.value)
+    assert bag_topics.RADAR_SCAN not in str(info.value)  # complete: not named
+    reader = open_bag(tmp_path / "bag")  # closed and readable
+    try:
+        counts = Counter(c.topic for c, _t, _raw in reader.messages())
+    finally:
+        reader.close()
+    assert counts[bag_topics.RADAR_SCAN] == 8 and counts[bag_topics.AIRCRAFT_FIX] == 7
+
+
 def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
     out = tmp_path / "run"
     err_path = tmp_path / "stderr.txt"
