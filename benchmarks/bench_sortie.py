@@ -156,6 +156,43 @@ def check_tiles(result, tiles_in: Path) -> tuple[int, int, int]:  # type: ignore
     return len(result.tiles), checked, bad
 
 
+def bench_graph(sortie, out: Path, loop) -> dict[str, float]:  # type: ignore[no-untyped-def]
+    """The same flight through the lockstep graph in one process: speed, memory, bag, and its map against
+    the pure loop's store, post for post."""
+    from terrain_mapping.app.sortie import rss_mb, run_sortie_graph
+
+    graph_out = out / "graph"
+    rss: list[float] = []
+
+    def sample(done: int, total: int) -> None:
+        bar(done, total)
+        if done % 200 == 0:
+            rss.append(rss_mb())
+
+    bar = ProgressBar("graph scans", sortie.scans)
+    ran = run_sortie_graph(sortie, graph_out, progress=sample, tiles_out=False, keep_store=True)
+    bar.close()
+    bag_mb = sum(p.stat().st_size for p in ran.bag_dir.rglob("*") if p.is_file()) / 1e6
+    flight_s = sortie.scans * sortie.radar.scan_period_s
+    a = {p.relative_to(out / "work"): p for p in (out / "work").rglob("*.tif")}
+    b = {p.relative_to(graph_out / "work"): p for p in (graph_out / "work").rglob("*.tif")}
+    mismatches = int(set(a) != set(b))
+    for name in set(a) & set(b):
+        with rasterio.open(a[name]) as x, rasterio.open(b[name]) as y:
+            mismatches += int(not np.array_equal(x.read(), y.read(), equal_nan=True))
+    settled = rss[len(rss) // 10:] or rss
+    print(f"\nlockstep graph (one process, bagged): {ran.wall_s:.1f} s = {flight_s / ran.wall_s:.1f}x "
+          "real time "
+          f"(pure loop in this run: {loop.wall_s:.1f} s); {ran.map_placements} re-anchorings followed by the "
+          f"mapper node; bag {bag_mb:.0f} MB = {bag_mb * 1e3 / sortie.scans:.0f} kB per scan; RSS after the "
+          f"first 10 %: {settled[0]:.0f} MB, max {max(settled):.0f} MB, last {settled[-1]:.0f} MB")
+    print(f"  map against the pure loop's: {len(a)} cells, "
+          f"{'identical post for post' if mismatches == 0 else f'{mismatches} MISMATCHES'}")
+    return {"wall_s": ran.wall_s, "x_real_time": flight_s / ran.wall_s, "bag_mb": bag_mb,
+            "rss_first_mb": settled[0], "rss_max_mb": max(settled), "rss_last_mb": settled[-1],
+            "store_mismatches": mismatches}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scans", type=int, default=14_400)
@@ -163,6 +200,8 @@ def main() -> None:
     ap.add_argument("--tiles", default="out/bench_sortie/tiles_in", help="where the input tiles are made")
     ap.add_argument("--out", default="out/bench_sortie/run")
     ap.add_argument("--budget-mb", type=float, default=256.0, help="tile memory budget, MB")
+    ap.add_argument("--graph", action="store_true",
+                    help="also fly it through the lockstep ROS graph (one process, bagged); compare the maps")
     args = ap.parse_args()
     tiles_in = Path(args.tiles)
     made = make_tiles(tiles_in)
@@ -194,7 +233,7 @@ def main() -> None:
                 windows.append(w.copy())
 
     bar = ProgressBar("scans", args.scans)
-    res = run_sortie(sortie, out, progress=bar, record_updates=True, hook=hook)
+    res = run_sortie(sortie, out, progress=bar, record_updates=True, hook=hook, keep_store=args.graph)
     bar.close()
     s = res.summary()
     write_summary(res, sortie, out / "sortie.json")
@@ -235,8 +274,10 @@ def main() -> None:
           f"{'all equal to the run' if bad == 0 else f'{bad} MISMATCHES'}")
     for t in res.tiles:
         print(f"  {t.name}: {t.updated_posts} updated DTED posts, {t.mapped_posts:,} mapped")
-    (out / "bench.json").write_text(json.dumps({"summary": s, "sklearn_sweep_ms": sk, "readback_bad": bad},
-                                               indent=2, default=str))
+    graph_figures = bench_graph(sortie, out, res) if args.graph else {}
+    bad += int(graph_figures.get("store_mismatches", 0))
+    (out / "bench.json").write_text(json.dumps({"summary": s, "sklearn_sweep_ms": sk, "readback_bad": bad,
+                                                "graph": graph_figures}, indent=2, default=str))
     sys.exit(0 if bad == 0 else 1)
 
 

@@ -56,12 +56,13 @@ from sensor_msgs.msg import NavSatFix, PointCloud2
 from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
 from tf2_msgs.msg import TFMessage
 
-from radar_sim.radar import RadarConfig, RadarModel, preset_values
+from radar_sim.radar import RadarConfig, RadarModel, ScanModel, preset_values
 from radar_sim.scenario_terrain import load_scenario_terrain
 from terrain_mapping.core.modes import RUN_MODES, RunMode
 from terrain_mapping.domain.config import field_specs, param, validate
 from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
 from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
+from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import (
     azimuth_command_from_msg,
@@ -155,7 +156,7 @@ class RadarSimNode(Node):
     def __init__(
         self,
         *,
-        model: RadarModel | None = None,
+        model: ScanModel | None = None,
         sim_config: SimConfig | None = None,
         raise_on_failure: bool = False,
         **kwargs: Any,
@@ -176,8 +177,6 @@ class RadarSimNode(Node):
         self.started = False
         self.commands_ignored = 0
         self.health = InputHealth("radar_sim")
-        frame = self.model.flight.frame
-        self.map_origin_deg = (float(frame.lat0_deg), float(frame.lon0_deg))
         self._last_published_wall = 0.0
         self._scan_pub = self.create_publisher(
             RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
@@ -196,7 +195,7 @@ class RadarSimNode(Node):
         self._fix_pub = self.create_publisher(
             NavSatFix, topics.AIRCRAFT_FIX, topics.qos_for_topic(topics.AIRCRAFT_FIX)
         )
-        self._static_sent = False
+        self._static_frame: MapFrame | None = None  # the frame of the last earth → map sent
         self.create_subscription(
             AzimuthCommand,
             topics.AZIMUTH_COMMAND,
@@ -212,7 +211,7 @@ class RadarSimNode(Node):
             self._timer = self.create_timer(0.01, self._lockstep_tick, clock=steady)
         self.diagnostics = DiagnosticsReporter(self, self.status)
 
-    def _declare_radar(self, model: RadarModel | None) -> RadarConfig:
+    def _declare_radar(self, model: ScanModel | None) -> RadarConfig:
         # radar.preset is declared first: it decides the defaults of the beam-pattern parameters.
         injected = dataclasses.asdict(model.config) if model is not None else {}
         spec = next(s for s in field_specs(RadarConfig) if s.name == "preset")
@@ -254,10 +253,16 @@ class RadarSimNode(Node):
         finally:
             self.health.timing.add((time.perf_counter() - t0) * 1e3)
 
+    @property
+    def map_origin_deg(self) -> tuple[float, float]:
+        """(latitude, longitude) of the ``map`` frame the scans are cast in now, WGS84 degrees (a model
+        that moves with the aircraft re-anchors it)."""
+        frame = self.model.flight.frame
+        return (float(frame.lat0_deg), float(frame.lon0_deg))
+
     def _publish_scan(self) -> None:
-        scan = dataclasses.replace(
-            self.model.scan(self.next_scan, self.limit_deg), map_origin_deg=self.map_origin_deg
-        )
+        cast = self.model.scan(self.next_scan, self.limit_deg)  # first: a moving model may re-anchor here
+        scan = dataclasses.replace(cast, map_origin_deg=self.map_origin_deg)
         msg = radar_scan_msg(scan, frame_id=self.sim.frame_id)
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=msg.header.stamp))
@@ -275,10 +280,10 @@ class RadarSimNode(Node):
     ) -> None:
         """The static transforms (the first time), the aircraft's transform and its fix at ``stamp_s``."""
         flight, map_frame = self.model.flight, self.sim.frame_id  # the points' frame is the map of the tree
-        if not self._static_sent:
+        if self._static_frame != flight.frame:  # the first scan, and after every re-anchoring
             earth = dataclasses.replace(earth_to_map(flight.frame), child=map_frame)
             self._tf_static_pub.publish(tf_message([earth, base_to_radar()], stamp_s=stamp_s))
-            self._static_sent = True
+            self._static_frame = flight.frame
         track = flight.track_deg_at(self.next_scan * self.model.config.scan_period_s)
         aircraft = dataclasses.replace(map_to_base(position, track), parent=map_frame)
         self._tf_pub.publish(tf_message([aircraft], stamp_s=stamp_s))

@@ -45,7 +45,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numba
 import numpy as np
@@ -418,6 +418,21 @@ def cast_rays(
 
 
 # ------------------------------------------------------------------------------------------ the model
+class ScanModel(Protocol):
+    """What the radar node needs of a model: :class:`RadarModel`, or one that moves with the aircraft and
+    re-anchors its frame between scans (its ``flight`` is then the flight in the current frame)."""
+
+    @property
+    def config(self) -> RadarConfig: ...
+
+    @property
+    def flight(self) -> Flight | RouteFlight: ...
+
+    def scan(self, scan_id: int, azimuth_limit_deg: float | None = None) -> RadarScanData: ...
+
+    def stamp_ns(self, scan_id: int) -> int: ...
+
+
 class RadarModel:
     """Scans of a radar flying ``flight`` over ``truth``; see the module docstring.
 

@@ -9,10 +9,11 @@
     terrain-mapping experiment NAME --out DIR [--workers N]
     terrain-mapping launch FILE [NAME:=VALUE ...] [--show-args | --print]
     terrain-mapping sweep SPEC.yaml --out DIR [--workers N | --scheduler ADDRESS]
-    terrain-mapping fly SORTIE.yaml --out DIR [--set KEY=VALUE ...]
+    terrain-mapping fly SORTIE.yaml --out DIR [--graph] [--set KEY=VALUE ...]
 
-``fly`` flies a long route over a tiled source in the pure loop (no ROS) with a map that moves with the
-aircraft, and writes the refined tiles (:mod:`terrain_mapping.app.sortie`).
+``fly`` flies a long route over a tiled source with a map that moves with the aircraft, in the pure loop
+(no ROS) or with ``--graph`` through the lockstep graph in one process, and writes the refined tiles
+(:mod:`terrain_mapping.app.sortie`).
 
 ``launch`` runs a ROS 2 launch file in the launch YAML format (the same file ``ros2 launch`` runs on a
 ROS 2 install; :mod:`terrain_mapping.app.launch_file` says what it supports), one process per node.
@@ -398,6 +399,18 @@ def _cmd_fly(args: argparse.Namespace) -> int:
         sortie = load_sortie(args.sortie)
     out = check_output_dir(args.out)
     bar = ProgressBar("scans", sortie.scans)
+    if args.graph:
+        from terrain_mapping.app.sortie import run_sortie_graph
+
+        ran = run_sortie_graph(sortie, out, progress=bar)
+        bar.close()
+        rate = sortie.scans * sortie.radar.scan_period_s / ran.wall_s if ran.wall_s > 0 else float("nan")
+        print(f"{sortie.name}: {sortie.scans} scans through the lockstep graph in {ran.wall_s:.1f} s = "
+              f"{rate:.1f}x real time, {ran.map_placements} re-anchorings, {ran.posts_written_back} posts "
+              f"written back; bag {ran.bag_dir}")
+        for t in ran.tiles:
+            print(f"  {t.dted_path}  ({t.updated_posts} updated posts) + {t.geotiff_path.name}")
+        return 130 if ran.interrupted else 0
     result = run_sortie(sortie, out, progress=bar)
     bar.close()
     summary = json.loads(write_summary(result, sortie, out / "sortie.json").read_text())
@@ -568,7 +581,9 @@ def build_parser() -> argparse.ArgumentParser:
         "fly", help="fly a sortie's route over tiled terrain (pure loop, moving map) and write refined tiles"
     )
     p.add_argument("sortie", help="sortie YAML (terrain.source: a DTED or GeoTIFF directory or a .vrt)")
-    p.add_argument("--out", required=True, help="output directory (tiles/, sortie.json)")
+    p.add_argument("--out", required=True, help="output directory (tiles/, sortie.json; bag/ with --graph)")
+    p.add_argument("--graph", action="store_true",
+                   help="fly it through the lockstep ROS graph in one process, recorded to a bag")
     add_sets(p)
     p.set_defaults(func=_cmd_fly)
     return parser

@@ -70,13 +70,16 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from radar_sim.node import RadarSimNode, SimConfig
+from radar_sim.radar import ScanModel
 from scan_controller.node import ScanControllerNode
 from terrain_mapping.app.closed_loop import World, build_world
 from terrain_mapping.app.recorder import BagRecorder
 from terrain_mapping.app.run_record import RunRecord, run_record_from_bag
 from terrain_mapping.app.scenario import Scenario
+from terrain_mapping.core.mapper import TerrainMapper
 from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
 from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_main import SUPERVISOR_PID_ENV, StopSignals, quietly
@@ -361,11 +364,44 @@ def run_graph(
 
 
 @dataclass(frozen=True)
+class GraphCores:
+    """The cores an in-process graph injects into its nodes when they are not a scenario's world: a
+    sortie's radar that moves with the aircraft, and the mapper with the ``follow`` that moves its map."""
+
+    mapper: TerrainMapper
+    grid: PostGrid
+    radar: ScanModel
+    map_follow: Callable[[tuple[float, float]], PostGrid | None] | None = None
+
+
+def run_cores_in_process(scenario: Scenario, cores: GraphCores, out_dir: str | Path, *,
+                         progress: ProgressFn | None = None, timeout_s: float = 600.0,
+                         domain_id: int | None = None) -> tuple[Path, dict[str, int], bool]:
+    """Run the lockstep graph in one process on ``cores`` (``scenario`` gives the mode, controller,
+    namespace and scan count), recorded to ``out_dir/bag``; returns the bag, the message counts, and
+    whether a stop signal ended it early.
+
+    Raises
+    ------
+    GraphError
+        As :func:`run_graph`.
+    """
+    out_dir = Path(out_dir)
+    bag_dir = _prepare_bag_dir(out_dir)
+    custom = {"scenario": scenario.to_yaml(), "layout": "one process"}
+    with StopSignals() as stop:
+        plan = _Plan(scenario=scenario, world=cores, out_dir=out_dir, bag_dir=bag_dir, scans=scenario.scans,
+                     custom=custom, progress=progress, timeout_s=timeout_s, stop=stop, domain_id=domain_id)
+        outcome = _run_in_process(plan)
+    return bag_dir, outcome.counts, stop.requested
+
+
+@dataclass(frozen=True)
 class _Plan:
     """What both layouts need to run a scenario: its cores, where to record, how long to wait."""
 
     scenario: Scenario
-    world: World
+    world: World | GraphCores
     out_dir: Path
     bag_dir: Path
     scans: int
@@ -583,6 +619,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
         mapper_node = TerrainMapperNode(
             mapper=world.mapper,
             grid=world.grid,
+            follow=world.map_follow if isinstance(world, GraphCores) else None,
             context=context,
             namespace=ns,
             node_config=MapNodeConfig(scan_queue_depth=SCAN_QUEUE_DEPTH[scenario.mode]),

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radar_sim.radar import RadarConfig, RadarModel
-from radar_sim.route import Route
+from radar_sim.route import Route, RouteFlight
 from radar_sim.truth import TerrainChange, TruthSurface
 from terrain_mapping.core.mapper import MapperConfig, PointCarry, TerrainMapper
 from terrain_mapping.domain.config import param, validate
@@ -53,11 +53,12 @@ from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.domain.layer_store import LAYER_NAMES, TileLayerStore
 from terrain_mapping.domain.post_grid import PostGrid
+from terrain_mapping.domain.radar_scan import RadarScanData
 from terrain_mapping.domain.tile_cache import TileCache, corridor_bounds
 from terrain_mapping.domain.tile_writer import RefinedTile, write_refined_tiles
 
-__all__ = ["MapWindow", "MovingMapConfig", "MovingWorld", "Placement", "RadarWindow", "window_grid",
-           "window_half_m"]
+__all__ = ["FollowingRadar", "MapFollower", "MapWindow", "MovingMapConfig", "MovingWorld", "Placement",
+           "RadarWindow", "next_window", "window_grid", "window_half_m"]
 
 logger = logging.getLogger(__name__)
 
@@ -142,14 +143,15 @@ def _lattice_origin(grid: PostGrid) -> tuple[int, int]:
 
 def window_grid(lat: float, lon: float, half_m: float) -> PostGrid:
     """The square of 1″ posts of half-width ``half_m`` (at least) centred on the post nearest (lat, lon)."""
-    phi = math.radians(lat)
+    ci, cj = round(lat * 3600.0), round(lon * 3600.0)
+    # sized at the centre post's latitude: the window of a frame's origin is the window it was made for
+    phi = math.radians(ci * _ARCSEC)
     m_lat = 111_132.954 - 559.822 * math.cos(2 * phi) + 1.175 * math.cos(4 * phi)
     m_lon = max(111_412.84 * math.cos(phi) - 93.5 * math.cos(3 * phi), 1.0)
     # one post more than the metres per degree say: the window's edge then lies beyond half_m in the
     # frame too, where the projection's scale and the meridians' convergence move it by a few metres
     hr = math.ceil(half_m / (m_lat * _ARCSEC)) + 1
     hc = math.ceil(half_m / (m_lon * _ARCSEC)) + 1
-    ci, cj = round(lat * 3600.0), round(lon * 3600.0)
     return PostGrid(north_deg=(ci + hr) * _ARCSEC, west_deg=(cj - hc) * _ARCSEC, dlat_deg=_ARCSEC,
                     dlon_deg=_ARCSEC, rows=2 * hr + 1, cols=2 * hc + 1)
 
@@ -437,11 +439,10 @@ class MovingWorld:
         """Before scan ``scan_id``: move the window if the aircraft is ``reanchor_km`` from the origin."""
         t = scan_id * self.radar_config.scan_period_s
         lat, lon, _ = self.route.geodetic(t)
-        x, y, _ = self.frame.to_map(float(lat), float(lon))
-        if math.hypot(float(x), float(y)) <= 1000.0 * self.config.reanchor_km:
+        grid = next_window(self.frame, float(lat), float(lon), self.config, self.half_m)
+        if grid is None:
             return None
         t0 = time.perf_counter()
-        grid = window_grid(float(lat), float(lon), self.half_m)
         self._score(self.map_side.departing(grid))  # scored with the truth they were mapped against
         box = window_box(grid)
         self.cache.evict_outside(box)
@@ -470,6 +471,70 @@ class MovingWorld:
         """Score the window's updated posts, then :meth:`MapWindow.finish`."""
         self._score([(0, self.grid.rows, 0, self.grid.cols)])
         return self.map_side.finish(out_dir)
+
+
+def next_window(frame: MapFrame, lat: float, lon: float, config: MovingMapConfig, half_m: float
+                ) -> PostGrid | None:
+    """The window to move to when the aircraft at (lat, lon) is more than ``reanchor_km`` from the origin
+    of ``frame``, else None."""
+    x, y, _ = frame.to_map(lat, lon)
+    if math.hypot(float(x), float(y)) <= 1000.0 * config.reanchor_km:
+        return None
+    return window_grid(lat, lon, half_m)
+
+
+class FollowingRadar:
+    """The radar side flying its route, re-anchoring before a scan when the aircraft is ``reanchor_km``
+    from the origin: a model for the radar node (:class:`radar_sim.radar.ScanModel`) in a sortie, whose
+    scans then say the new origin (and the node sends the new ``earth → map``)."""
+
+    def __init__(self, side: RadarWindow, config: MovingMapConfig) -> None:
+        self.side, self.moving = side, config
+        self.half_m = window_half_m(config, side.radar_config)
+        self.placements = 0
+
+    @property
+    def config(self) -> RadarConfig:
+        return self.side.radar_config
+
+    @property
+    def flight(self) -> RouteFlight:
+        return self.side.radar.flight  # type: ignore[return-value]  # a RadarWindow flies a route
+
+    def stamp_ns(self, scan_id: int) -> int:
+        return self.side.radar.stamp_ns(scan_id)
+
+    def scan(self, scan_id: int, azimuth_limit_deg: float | None = None) -> RadarScanData:
+        t = scan_id * self.config.scan_period_s
+        lat, lon, _ = (float(v) for v in self.side.route.geodetic(t))
+        grid = next_window(self.side.grid.frame, lat, lon, self.moving, self.half_m)
+        if grid is not None:
+            box = window_box(grid)
+            self.side.cache.evict_outside(box)
+            self.side.cache.ensure(box)
+            self.side.place(grid)
+            self.placements += 1
+        return self.side.radar.scan(scan_id, azimuth_limit_deg)
+
+
+class MapFollower:
+    """The map side following the scans' map origin (the mapper node's ``follow``): a scan cast in another
+    frame moves the map to the window centred on that frame's origin."""
+
+    def __init__(self, side: MapWindow, half_m: float) -> None:
+        self.side, self.half_m = side, half_m
+        self.placements = 0
+        self.written_posts = 0
+
+    def __call__(self, origin_deg: tuple[float, float]) -> PostGrid | None:
+        grid = window_grid(origin_deg[0], origin_deg[1], self.half_m)
+        centre = grid.frame
+        if max(abs(centre.lat0_deg - origin_deg[0]), abs(centre.lon0_deg - origin_deg[1])) > 1e-6 * _ARCSEC:
+            return None  # not the centre post of a window: not a re-anchoring of this sortie
+        self.written_posts += self.side.move_to(grid)
+        self.placements += 1
+        _release_freed_heap()
+        return grid
 
 
 def window_half_m(config: MovingMapConfig, radar: RadarConfig) -> float:

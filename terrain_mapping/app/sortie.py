@@ -51,7 +51,8 @@ from terrain_mapping.domain.layer_store import TileLayerStore
 from terrain_mapping.domain.tile_cache import TileCache
 from terrain_mapping.domain.tile_writer import RefinedTile, input_tile_name
 
-__all__ = ["Sortie", "SortieResult", "load_sortie", "run_sortie", "sortie_from_mapping"]
+__all__ = ["GraphSortie", "Sortie", "SortieResult", "load_sortie", "run_sortie", "run_sortie_graph",
+           "sortie_from_mapping"]
 
 logger = logging.getLogger(__name__)
 
@@ -212,8 +213,8 @@ def _quantiles(a: NDArray[np.float64]) -> dict[str, float]:
 
 def run_sortie(sortie: Sortie, out_dir: str | Path, *, progress: Callable[[int, int], None] | None = None,
                record_updates: bool = False, sample_every: int = 100,
-               hook: Callable[[int, MovingWorld], None] | None = None, tiles_out: bool = True
-               ) -> SortieResult:
+               hook: Callable[[int, MovingWorld], None] | None = None, tiles_out: bool = True,
+               keep_store: bool = False) -> SortieResult:
     """Fly ``sortie`` and write its refined tiles to ``<out_dir>/tiles`` (see the module docstring).
 
     Parameters
@@ -223,7 +224,8 @@ def run_sortie(sortie: Sortie, out_dir: str | Path, *, progress: Callable[[int, 
     sample_every : scans between memory samples.
     hook : callable(scan_id, world), optional
         Called after each scan (e.g. to look at the mapper's window); not timed.
-    tiles_out : write the refined tiles at the end (False: only the working store, removed after).
+    tiles_out : write the refined tiles at the end (False: only the working store).
+    keep_store : keep the working store (``<out_dir>/work``, the layers per cell) instead of removing it.
 
     Raises
     ------
@@ -232,21 +234,14 @@ def run_sortie(sortie: Sortie, out_dir: str | Path, *, progress: Callable[[int, 
     """
     with rasterio.Env(GDAL_CACHEMAX=sortie.moving_map.gdal_cache_mb):
         return _fly(sortie, Path(out_dir), progress=progress, record_updates=record_updates,
-                    sample_every=sample_every, hook=hook, tiles_out=tiles_out)
+                    sample_every=sample_every, hook=hook, tiles_out=tiles_out, keep_store=keep_store)
 
 
 def _fly(sortie: Sortie, out: Path, *, progress: Callable[[int, int], None] | None, record_updates: bool,
-         sample_every: int, hook: Callable[[int, MovingWorld], None] | None, tiles_out: bool) -> SortieResult:
-    try:
-        chunk = sortie.moving_map.tile_chunk_posts
-        cache = TileCache.open(sortie.source, budget_mb=sortie.moving_map.tile_budget_mb,
-                               dted_chunk_posts=chunk if chunk >= 2 else None)
-    except DemError as exc:
-        raise ScenarioError(f"terrain.source = {sortie.source!r}: {exc}") from exc
-    work = out / "work"
-    if work.exists():
-        shutil.rmtree(work)
-    store = TileLayerStore(work, name_of=_input_names(cache))
+         sample_every: int, hook: Callable[[int, MovingWorld], None] | None, tiles_out: bool,
+         keep_store: bool) -> SortieResult:
+    cache = _open_cache(sortie)
+    store = _fresh_store(out, cache)
     world = MovingWorld.start(cache, store, Route(sortie.route), changes=sortie.changes,
                               radar_config=sortie.radar, mapper_config=sortie.mapper,
                               config=sortie.moving_map)
@@ -291,8 +286,97 @@ def _fly(sortie: Sortie, out: Path, *, progress: Callable[[int, int], None] | No
     res.finish_s = time.perf_counter() - t0
     res.placements = list(world.placements)
     res.errors = world.errors.summary()
-    shutil.rmtree(work, ignore_errors=True)
+    if not keep_store:
+        shutil.rmtree(store.folder, ignore_errors=True)
     return res
+
+
+@dataclass
+class GraphSortie:
+    """What a sortie through the ROS graph left: the bag, the message counts, the tiles, the moves."""
+
+    bag_dir: Path
+    message_counts: dict[str, int]
+    interrupted: bool
+    tiles: tuple[RefinedTile, ...]
+    radar_placements: int
+    map_placements: int
+    posts_written_back: int
+    wall_s: float
+    store: TileLayerStore
+
+
+def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
+                     progress: Callable[[int, int], None] | None = None, tiles_out: bool = True,
+                     keep_store: bool = False, domain_id: int | None = None) -> GraphSortie:
+    """Fly ``sortie`` through the lockstep ROS graph in one process, recorded to ``<out_dir>/bag``.
+
+    The radar node's model follows the route and re-anchors the frame (its scans say the new origin, and
+    it sends the new ``earth → map`` on ``/tf_static``); the mapper node follows each new origin with its
+    map (write-back, carried window); the controller is the usual one. Both sides share one tile cache.
+    The same sortie gives the same map as :func:`run_sortie` (tested). ``GridUpdate`` rows and columns
+    index the window the mapper held for that scan: the window of 1″ posts centred on the scan's map
+    origin (:func:`~terrain_mapping.app.moving_world.window_grid`).
+    """
+    from terrain_mapping.app.graph import GraphCores, run_cores_in_process
+    from terrain_mapping.app.moving_world import (
+        FollowingRadar,
+        MapFollower,
+        MapWindow,
+        RadarWindow,
+        window_box,
+        window_grid,
+        window_half_m,
+    )
+    from terrain_mapping.app.scenario import Scenario
+
+    out = Path(out_dir)
+    with rasterio.Env(GDAL_CACHEMAX=sortie.moving_map.gdal_cache_mb):
+        cache = _open_cache(sortie)
+        store = _fresh_store(out, cache)
+        route = Route(sortie.route)
+        half = window_half_m(sortie.moving_map, sortie.radar)
+        lat, lon, _ = route.geodetic(0.0)
+        grid = window_grid(float(lat), float(lon), half)
+        cache.ensure(window_box(grid))
+        radar_side = RadarWindow(cache=cache, route=route, changes=sortie.changes, radar_config=sortie.radar,
+                                 truth_spacing_m=sortie.moving_map.truth_spacing_m)
+        radar_side.place(grid)
+        map_side = MapWindow.start(cache, store, grid, mapper_config=sortie.mapper)
+        follow = MapFollower(map_side, half)
+        radar = FollowingRadar(radar_side, sortie.moving_map)
+        scenario = Scenario(name=sortie.name, terrain={"source": sortie.source}, flight={},
+                            radar=sortie.radar, mapper=sortie.mapper, controller=sortie.controller,
+                            scans=sortie.scans, seed=sortie.seed)
+        t0 = time.perf_counter()
+        bag_dir, counts, interrupted = run_cores_in_process(
+            scenario, GraphCores(mapper=map_side.mapper, grid=grid, radar=radar, map_follow=follow), out,
+            progress=progress, domain_id=domain_id)
+        wall = time.perf_counter() - t0
+        tiles = map_side.finish(out / "tiles" if tiles_out else None)
+    if not keep_store:
+        shutil.rmtree(store.folder, ignore_errors=True)
+    return GraphSortie(bag_dir=bag_dir, message_counts=counts, interrupted=interrupted, tiles=tiles,
+                       radar_placements=radar.placements, map_placements=follow.placements,
+                       posts_written_back=follow.written_posts, wall_s=wall, store=store)
+
+
+def _open_cache(sortie: Sortie) -> TileCache:
+    """The sortie's tiled source, or a ScenarioError naming it."""
+    chunk = sortie.moving_map.tile_chunk_posts
+    try:
+        return TileCache.open(sortie.source, budget_mb=sortie.moving_map.tile_budget_mb,
+                              dted_chunk_posts=chunk if chunk >= 2 else None)
+    except DemError as exc:
+        raise ScenarioError(f"terrain.source = {sortie.source!r}: {exc}") from exc
+
+
+def _fresh_store(out: Path, cache: TileCache) -> TileLayerStore:
+    """An empty write-back store in ``out/work``."""
+    work = out / "work"
+    if work.exists():
+        shutil.rmtree(work)
+    return TileLayerStore(work, name_of=_input_names(cache))
 
 
 def _input_names(cache: TileCache) -> Callable[[int, int], str]:

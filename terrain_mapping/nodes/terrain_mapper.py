@@ -47,6 +47,7 @@ import sys
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,6 +165,11 @@ class TerrainMapperNode(Node):
         ``map.terrain_source`` and the mapper built from ``mapper.*``.
     grid : PostGrid, optional
         The post grid of ``mapper``'s map (its geo-reference).
+    follow : callable, optional
+        ``follow(map_origin_deg) -> PostGrid | None``, injected with a map that moves with the aircraft
+        (:class:`terrain_mapping.app.moving_world.MapFollower`): called with a scan's map origin when it is
+        not this map's, it moves ``mapper``'s map to the window of that origin and returns its grid (None:
+        it cannot follow, and the scan is refused as of another map).
     """
 
     def __init__(
@@ -172,6 +178,7 @@ class TerrainMapperNode(Node):
         mapper: TerrainMapper | None = None,
         grid: PostGrid | None = None,
         node_config: MapNodeConfig | None = None,
+        follow: Callable[[tuple[float, float]], PostGrid | None] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__("terrain_mapper", **kwargs)
@@ -191,6 +198,7 @@ class TerrainMapperNode(Node):
             mapper, grid = self._mapper_from_source(config)
         self.mapper = mapper
         self.grid = grid
+        self._follow = follow
         self.live = LiveParameters(
             self,
             [
@@ -289,6 +297,12 @@ class TerrainMapperNode(Node):
             self._skip(sid, reason_of(exc), str(exc))
             return
         mismatch = map_origin_mismatch(scan.map_origin_deg, self.map_origin_deg)
+        if mismatch is not None and self._follow is not None and scan.map_origin_deg is not None:
+            moved = self._follow(scan.map_origin_deg)  # the radar re-anchored: the map moves with it
+            if moved is not None:
+                self.grid = moved
+                self._footprints.clear()  # they number the old window's posts
+                mismatch = map_origin_mismatch(scan.map_origin_deg, self.map_origin_deg)
         if mismatch is not None:
             self.sequence.note_refused(scan.scan_id)
             self._skip(scan.scan_id, REASON_MAP_ORIGIN, mismatch)

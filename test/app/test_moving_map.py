@@ -229,8 +229,58 @@ def test_fly_runs_a_sortie_file_and_reports_its_figures(tiles: dict[str, Path], 
     assert summary["scans"] == 40 and summary["reanchorings"] >= 2 and summary["cells_updated"] == 0
     assert summary["tiles"] == [] and summary["sortie"]["mapper"]["update_rule"] == "fuse"
     assert "40 scans" in capsys.readouterr().out
+    assert main(["fly", str(path), "--out", str(tmp_path / "graph"), "--graph"]) == 0
+    assert (tmp_path / "graph" / "bag" / "metadata.yaml").is_file()
+    assert "through the lockstep graph" in capsys.readouterr().out
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**sortie, "route": {"waypoints": [{"lat": 37.5, "lon": -83.5}],
                                                        "altitude_m": 1500}}))
     assert main(["fly", str(bad), "--out", str(tmp_path / "bad")]) == 2
     assert "waypoints" in capsys.readouterr().err
+
+
+def _store_arrays(folder: Path) -> dict[str, np.ndarray]:
+    out = {}
+    for path in sorted(folder.rglob("*.tif")):
+        with rasterio.open(path) as src:
+            out[path.relative_to(folder).as_posix()] = src.read()
+    return out
+
+
+def test_the_lockstep_graph_flies_a_sortie_to_the_map_the_pure_loop_makes(tiles: dict[str, Path],
+                                                                         tmp_path: Path) -> None:
+    from terrain_mapping.app.sortie import run_sortie_graph
+    from terrain_mapping.domain.frames import earth_to_map
+    from terrain_mapping.ros.bag_types import open_bag
+
+    from .. import bag_topics
+
+    s = _sortie(tiles["dted"], CORNER_ROUTE, 60)
+    loop = run_sortie(s, tmp_path / "loop", record_updates=True, tiles_out=False, keep_store=True)
+    graph = run_sortie_graph(s, tmp_path / "graph", tiles_out=False, keep_store=True)
+    moves = len(loop.placements) - 1
+    assert moves >= 3 and graph.radar_placements == graph.map_placements == moves
+    assert not graph.interrupted and graph.message_counts[bag_topics.MAPPER_STATS] == 60
+    a, b = _store_arrays(tmp_path / "loop" / "work"), _store_arrays(tmp_path / "graph" / "work")
+    assert set(a) == set(b) and len(a) >= 2  # the flight crossed into more than one cell
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert sum(np.nansum(v[2] > 0) for v in a.values()) > 100  # band 3: update_count
+    # earth -> map was sent again at every re-anchoring, the last one for the last window's frame
+    reader = open_bag(graph.bag_dir)
+    try:
+        static = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages()
+                  if c.topic == bag_topics.TF_STATIC]
+        updates = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages()
+                   if c.topic == bag_topics.GRID_UPDATES]
+    finally:
+        reader.close()
+    assert len(static) == moves + 1
+    last = loop.placements[-1].grid.frame
+    t = static[-1].transforms[0].transform.translation
+    want = earth_to_map(last).translation
+    assert (t.x, t.y, t.z) == pytest.approx(tuple(want), abs=1e-3)
+    log = _log(loop)
+    assert sum(len(u.rows) for u in updates) == log.shape[0]
+    np.testing.assert_array_equal(np.concatenate([u.new_elevation_m for u in updates]),
+                                  log[:, 2].astype(np.float32))
