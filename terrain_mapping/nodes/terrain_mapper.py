@@ -27,7 +27,8 @@ lists them): a change is checked by the config and the core
 Bad input never kills the node. A scan that breaks the RadarScan contract (a malformed cloud, a wrong or
 empty frame, a number out of its range; see :func:`~terrain_mapping.ros.conversions.radar_scan_from_msg`),
 that was cast in another map frame than this map's (its ``map_origin`` differs by more than
-:data:`~terrain_mapping.ros.diagnostics.MAP_ORIGIN_TOLERANCE_DEG`), or whose id does not continue the
+:data:`~terrain_mapping.ros.diagnostics.MAP_ORIGIN_TOLERANCE_DEG`; a node given ``follow``, a map that moves
+with the aircraft, first moves its map to that origin's window), or whose id does not continue the
 scans before it (a duplicate, an id that goes back, an absurd jump: see
 :class:`~terrain_mapping.ros.diagnostics.ScanSequence`) is logged, skipped and counted by reason; a gap in
 the ids is accepted and the scans in it counted as dropped. Anything else the callback raises is logged
