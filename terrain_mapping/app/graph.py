@@ -56,7 +56,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +80,7 @@ from terrain_mapping.core.mapper import TerrainMapper
 from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.domain.post_grid import PostGrid
+from terrain_mapping.domain.tile_writer import RefinedTile
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_main import SUPERVISOR_PID_ENV, StopSignals, quietly
@@ -372,6 +373,7 @@ class GraphCores:
     grid: PostGrid
     radar: ScanModel
     map_follow: Callable[[tuple[float, float]], PostGrid | None] | None = None
+    save_tiles: Callable[[str], Sequence[RefinedTile]] | None = None
 
 
 def run_cores_in_process(scenario: Scenario, cores: GraphCores, out_dir: str | Path, *,
@@ -620,6 +622,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
             mapper=world.mapper,
             grid=world.grid,
             follow=world.map_follow if isinstance(world, GraphCores) else None,
+            save_tiles=world.save_tiles if isinstance(world, GraphCores) else None,
             context=context,
             namespace=ns,
             node_config=MapNodeConfig(scan_queue_depth=SCAN_QUEUE_DEPTH[scenario.mode]),

@@ -439,7 +439,7 @@ class MovingWorld:
         """Before scan ``scan_id``: move the window if the aircraft is ``reanchor_km`` from the origin."""
         t = scan_id * self.radar_config.scan_period_s
         lat, lon, _ = self.route.geodetic(t)
-        grid = next_window(self.frame, float(lat), float(lon), self.config, self.half_m)
+        grid = next_window(self.frame, float(lat), float(lon), config=self.config, half_m=self.half_m)
         if grid is None:
             return None
         t0 = time.perf_counter()
@@ -473,7 +473,7 @@ class MovingWorld:
         return self.map_side.finish(out_dir)
 
 
-def next_window(frame: MapFrame, lat: float, lon: float, config: MovingMapConfig, half_m: float
+def next_window(frame: MapFrame, lat: float, lon: float, *, config: MovingMapConfig, half_m: float
                 ) -> PostGrid | None:
     """The window to move to when the aircraft at (lat, lon) is more than ``reanchor_km`` from the origin
     of ``frame``, else None."""
@@ -507,7 +507,7 @@ class FollowingRadar:
     def scan(self, scan_id: int, azimuth_limit_deg: float | None = None) -> RadarScanData:
         t = scan_id * self.config.scan_period_s
         lat, lon, _ = (float(v) for v in self.side.route.geodetic(t))
-        grid = next_window(self.side.grid.frame, lat, lon, self.moving, self.half_m)
+        grid = next_window(self.side.grid.frame, lat, lon, config=self.moving, half_m=self.half_m)
         if grid is not None:
             box = window_box(grid)
             self.side.cache.evict_outside(box)

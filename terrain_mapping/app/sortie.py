@@ -350,7 +350,8 @@ def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
                             scans=sortie.scans, seed=sortie.seed)
         t0 = time.perf_counter()
         bag_dir, counts, interrupted = run_cores_in_process(
-            scenario, GraphCores(mapper=map_side.mapper, grid=grid, radar=radar, map_follow=follow), out,
+            scenario, GraphCores(mapper=map_side.mapper, grid=grid, radar=radar, map_follow=follow,
+                                 save_tiles=map_side.finish), out,
             progress=progress, domain_id=domain_id)
         wall = time.perf_counter() - t0
         tiles = map_side.finish(out / "tiles" if tiles_out else None)

@@ -48,7 +48,7 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,6 +67,7 @@ from terrain_mapping.domain.metric_grid import metric_grid_of_region, resample_t
 from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.domain.terrain_sources import load_terrain
+from terrain_mapping.domain.tile_writer import RefinedTile
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import (
     grid_region_georef,
@@ -171,6 +172,9 @@ class TerrainMapperNode(Node):
         (:class:`terrain_mapping.app.moving_world.MapFollower`): called with a scan's map origin when it is
         not this map's, it moves ``mapper``'s map to the window of that origin and returns its grid (None:
         it cannot follow, and the scan is refused as of another map).
+    save_tiles : callable, optional
+        ``save_tiles(folder) -> tiles``, injected with a map that moves: ``~/save_map`` given a folder (a
+        path not ending in ``.tif``) writes the refined tiles of every cell the map covered so far there.
     """
 
     def __init__(
@@ -180,6 +184,7 @@ class TerrainMapperNode(Node):
         grid: PostGrid | None = None,
         node_config: MapNodeConfig | None = None,
         follow: Callable[[tuple[float, float]], PostGrid | None] | None = None,
+        save_tiles: Callable[[str], Sequence[RefinedTile]] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__("terrain_mapper", **kwargs)
@@ -200,6 +205,7 @@ class TerrainMapperNode(Node):
         self.mapper = mapper
         self.grid = grid
         self._follow = follow
+        self._save_tiles = save_tiles
         self.live = LiveParameters(
             self,
             [
@@ -415,6 +421,12 @@ class TerrainMapperNode(Node):
 
     def _on_save_map(self, request: SaveMap.Request, response: SaveMap.Response) -> SaveMap.Response:
         try:
+            if self._save_tiles is not None and not request.path.lower().endswith((".tif", ".tiff")):
+                tiles = self._save_tiles(request.path)
+                response.success = True
+                response.message = (f"wrote {len(tiles)} refined tile(s) to {request.path}: "
+                                    + ", ".join(t.name for t in tiles))
+                return response
             path = save_map_geotiff(request.path, self.mapper, self.grid)
         except Exception as exc:  # whatever the path or the disk does, the service answers and lives on
             response.success, response.message = False, f"could not save the map to {request.path!r}: {exc}"

@@ -284,3 +284,40 @@ def test_the_lockstep_graph_flies_a_sortie_to_the_map_the_pure_loop_makes(tiles:
     assert sum(len(u.rows) for u in updates) == log.shape[0]
     np.testing.assert_array_equal(np.concatenate([u.new_elevation_m for u in updates]),
                                   log[:, 2].astype(np.float32))
+
+
+def test_save_map_on_a_moving_map_writes_the_refined_tiles_to_a_folder(tiles: dict[str, Path],
+                                                                      tmp_path: Path) -> None:
+    from rclpy.node import Node
+    from terrain_mapping_msgs.srv import SaveMap
+
+    from terrain_mapping.app.moving_world import MapWindow
+    from terrain_mapping.core.mapper import MapperConfig
+    from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
+
+    from ..ros_helpers import private_ros, spin_until
+
+    cache = TileCache.open(tiles["dted"])
+    side = MapWindow.start(cache, TileLayerStore(tmp_path / "store"), window_grid(36.5, -84.5, 3000.0),
+                           mapper_config=MapperConfig())
+    side.mapper.map.apply_replace(7, rows=np.array([10]), cols=np.array([12]), z=np.array([999.0]),
+                                  gamma=np.array([0.95]))
+    with private_ros() as (context, executor):
+        node = TerrainMapperNode(mapper=side.mapper, grid=side.grid, save_tiles=side.finish, context=context)
+        client_node = Node("save_map_client", context=context)
+        executor.add_node(node)
+        executor.add_node(client_node)
+        client = client_node.create_client(SaveMap, "/terrain_mapper/save_map")
+        assert spin_until(executor, client.service_is_ready)
+        answers = []
+        for path in (tmp_path / "tiles", tmp_path / "window.tif"):
+            future = client.call_async(SaveMap.Request(path=str(path)))
+            assert spin_until(executor, future.done, timeout_s=30)
+            answers.append(future.result())
+    tiles_answer, tif_answer = answers
+    assert tiles_answer.success and "w085/n36" in tiles_answer.message, tiles_answer.message
+    assert tif_answer.success and (tmp_path / "window.tif").is_file()
+    with rasterio.open(tmp_path / "tiles" / "w085" / "n36.dt2") as src:
+        lat, lon = side.grid.latlon_of_cells(10, 12)
+        r, c = src.index(float(lon), float(lat))
+        assert src.read(1)[r, c] == 999
