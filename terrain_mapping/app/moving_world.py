@@ -23,10 +23,10 @@ height, and the simulated radar casts straight rays in it. Two things follow. Th
 grows with the distance from its origin: the projection stretches distances across the radial by
 ``(d/R)² / 6``, so an aircraft-to-point distance of the radar's range, at ``d = reanchor_km + range``
 from the origin, is off by :attr:`MovingWorld.frame_distortion_m` (a few centimetres for 10 km + 20 km;
-a fixed origin 450 km behind the aircraft would make it ~20 m). Re-anchoring bounds this one, and a run
+a fixed origin 450 km behind the aircraft would make it 17 m). Re-anchoring bounds this one, and a run
 refuses a configuration where it reaches a tenth of a post spacing (3 m). What re-anchoring cannot change
 is the radar's own flat-earth geometry: over its range the Earth's surface falls below a straight line
-by ``r² / 2kR`` (:attr:`MovingWorld.radar_curvature_m`, 23 m at 20 km with the standard refraction
+by ``r² / 2kR`` (:attr:`MovingWorld.radar_curvature_m`, 24 m at 20 km with the standard refraction
 k = 4/3), which the simulator neglects as the paper's radar model does.
 
 Heights are metres MSL. Missing tiles read as no data (the radar sees nothing there, the map keeps NaN).
