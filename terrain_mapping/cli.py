@@ -580,7 +580,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "fly", help="fly a sortie's route over tiled terrain (pure loop, moving map) and write refined tiles"
     )
-    p.add_argument("sortie", help="sortie YAML (terrain.source: a DTED or GeoTIFF directory or a .vrt)")
+    p.add_argument("sortie", help="sortie YAML (terrain.source: a DTED or GeoTIFF directory, a list of "
+                   "GeoTIFFs, or a .vrt)")
     p.add_argument("--out", required=True, help="output directory (tiles/, sortie.json; bag/ with --graph)")
     p.add_argument("--graph", action="store_true",
                    help="fly it through the lockstep ROS graph in one process, recorded to a bag")

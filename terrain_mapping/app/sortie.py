@@ -65,7 +65,8 @@ class Sortie:
     """A validated sortie (see the module docstring)."""
 
     name: str
-    source: str
+    #: a DTED or GeoTIFF directory or a .vrt, or the GeoTIFFs as a tuple of paths
+    source: str | tuple[str, ...]
     changes: tuple[TerrainChange, ...]
     route: RouteConfig
     moving_map: MovingMapConfig
@@ -99,9 +100,14 @@ def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> So
     if bad:
         raise ScenarioError(f"{where}: unknown key(s) {', '.join(bad)} in terrain; "
                             "known keys: changes, source")
-    source = terrain.get("source")
-    if not isinstance(source, str) or not source.strip():
-        raise ScenarioError(f"{where}: terrain.source = {source!r} must be a DTED or GeoTIFF directory, "
+    raw = terrain.get("source")
+    source: str | tuple[str, ...]
+    if isinstance(raw, str) and raw.strip():
+        source = raw.strip()
+    elif isinstance(raw, (list, tuple)) and raw and all(isinstance(p, str) and p.strip() for p in raw):
+        source = tuple(p.strip() for p in raw)
+    else:
+        raise ScenarioError(f"{where}: terrain.source = {raw!r} must be a DTED or GeoTIFF directory, "
                             "a list of GeoTIFFs or a .vrt")
     seed, scans = data.get("seed", 0), data.get("scans", 14_400)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -113,7 +119,7 @@ def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> So
     mapper.setdefault("seed", seed)
     try:
         return Sortie(
-            name=str(data.get("name", "sortie")), source=source.strip(),
+            name=str(data.get("name", "sortie")), source=source,
             changes=parse_changes(terrain.get("changes")),
             route=route_config_from_mapping(_section(data, "route", where), where=f"{where}: route"),
             moving_map=from_mapping(MovingMapConfig, _section(data, "moving_map", where),
@@ -345,7 +351,8 @@ def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
         map_side = MapWindow.start(cache, store, grid, mapper_config=sortie.mapper)
         follow = MapFollower(map_side, half)
         radar = FollowingRadar(radar_side, sortie.moving_map)
-        scenario = Scenario(name=sortie.name, terrain={"source": sortie.source}, flight={},
+        source = sortie.source if isinstance(sortie.source, str) else list(sortie.source)
+        scenario = Scenario(name=sortie.name, terrain={"source": source}, flight={},
                             radar=sortie.radar, mapper=sortie.mapper, controller=sortie.controller,
                             scans=sortie.scans, seed=sortie.seed)
         t0 = time.perf_counter()
@@ -388,7 +395,8 @@ def _input_names(cache: TileCache) -> Callable[[int, int], str]:
 def write_summary(result: SortieResult, sortie: Sortie, path: str | Path) -> Path:
     """``sortie.json``: the figures of :meth:`SortieResult.summary` and the sortie's parameters."""
     data = result.summary()
-    data["sortie"] = {"name": sortie.name, "source": sortie.source, "scans": sortie.scans,
+    data["sortie"] = {"name": sortie.name, "source": sortie.source if isinstance(sortie.source, str)
+                      else list(sortie.source), "scans": sortie.scans,
                       "route": asdict(sortie.route), "moving_map": asdict(sortie.moving_map),
                       "mapper": asdict(sortie.mapper)}
     p = Path(path)

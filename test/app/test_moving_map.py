@@ -41,10 +41,10 @@ def tiles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"dted": root / "dted", "holed": root / "holed", "merged": root / "merged"}
 
 
-def _sortie(source: Path, waypoints: list[tuple[float, float]], scans: int, **moving: Any):  # type: ignore[no-untyped-def]
+def _sortie(source: Path | list[str], waypoints: list[tuple[float, float]], scans: int, **moving: Any):  # type: ignore[no-untyped-def]
     return sortie_from_mapping({
         "name": "test",
-        "terrain": {"source": str(source),
+        "terrain": {"source": source if isinstance(source, list) else str(source),
                     "changes": [{"type": "mound", "lat": 37.004, "lon": -83.997, "radius_m": 250,
                                  "height_m": 30}]},
         "route": {"waypoints": [{"lat": a, "lon": b} for a, b in waypoints], "speed_mps": 250,
@@ -69,9 +69,12 @@ def test_a_flight_across_a_tile_corner_updates_what_the_same_flight_over_the_mer
     merged = run_sortie(_sortie(tiles["merged"], CORNER_ROUTE, 100), tmp_path / "b", record_updates=True,
                         tiles_out=False)
     assert len(four.placements) >= 4  # re-anchored along the way
+    listed = run_sortie(_sortie([str(tiles["merged"] / "mosaic.tif")], CORNER_ROUTE, 100), tmp_path / "c",
+                        record_updates=True, tiles_out=False)  # terrain.source as a list of GeoTIFFs
     a, b = _log(four), _log(merged)
     assert a.shape[0] > 100
     np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, _log(listed))
     # the updates fell in more than one tile
     cells = {(int(-i // 3600), int(j // 3600)) for i, j, _ in a}
     assert len(cells) >= 2
