@@ -598,9 +598,12 @@ def _run_in_process(plan: _Plan) -> _Outcome:
                 return "radar_sim gave up waiting for a command (see the log above)"
             # Every scan recorded was published by this radar, unless another graph's radar is here too:
             # exact in one process, and faster than discovery can name the other run's nodes.
-            # The radar publishes one /clock tick with each scan, so the same holds for /clock.
+            # The radar publishes one /clock tick with each scan, so the same holds for /clock; and this
+            # graph's mapper answers each scan once at most, so more stats or grid updates than scans are
+            # another graph's mapper answering this radar (seen first when that graph's radar is slower).
             published = radar.next_scan if radar is not None else 0
-            for topic in (plan.name(topics.RADAR_SCAN), topics.CLOCK):
+            for topic in (plan.name(topics.RADAR_SCAN), topics.CLOCK, plan.name(topics.MAPPER_STATS),
+                          plan.name(topics.GRID_UPDATES)):
                 if rec.counts[topic] > published:
                     return watch.domain.message(
                         topic,
