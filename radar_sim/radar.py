@@ -41,22 +41,27 @@ uniforms for every beam (hit or not), so a scan depends only on the seed, its id
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numba
 import numpy as np
+from affine import Affine
 from numpy.typing import NDArray
+from rasterio.crs import CRS
 
 from radar_sim.flight import Flight
 from radar_sim.route import RouteFlight
 from radar_sim.truth import BLOCK_CELLS, TruthSurface
-from radar_sim.warmup import warm_up
 from terrain_mapping.domain.config import from_mapping, param, validate
+from terrain_mapping.domain.dem import DemRaster
 from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.domain.radar_scan import POINT_DTYPE, RadarScanData
 from terrain_mapping.domain.sim_time import (
     DEFAULT_START_TIME,
@@ -70,10 +75,12 @@ __all__ = [
     "RADAR_PRESETS",
     "RadarConfig",
     "RadarModel",
+    "ScanModel",
     "cast_rays",
     "look_azimuth_deg",
     "preset_values",
     "radar_config_from_mapping",
+    "warm_up",
 ]
 
 logger = logging.getLogger(__name__)
@@ -418,6 +425,28 @@ def cast_rays(
 
 
 # ------------------------------------------------------------------------------------------ the model
+@functools.cache
+def warm_up() -> float:
+    """Compile, or load from numba's cache, every kernel a scan and a truth raster use; once per process
+    (:class:`RadarModel` calls it when built; ``python -m radar_sim.warmup`` at ``make build``).
+
+    Returns the seconds the first call took.
+    """
+    t0 = time.perf_counter()
+    frame = MapFrame(36.0, -84.0)
+    step = 1.0 / 3600.0
+    dem = DemRaster(np.full((64, 64), 500.0, np.float32), Affine(step, 0, -84.01, 0, -step, 36.01),
+                    CRS.from_epsg(4326))
+    truth = TruthSurface.from_dem(dem, frame, (-200.0, -200.0, 200.0, 200.0), spacing_m=10.0)  # the sampler
+    down = np.array([[0.0, 0.1, -1.0], [0.1, 0.0, -1.0]])
+    cast_rays(truth, np.array([0.0, 0.0, 900.0]), down / np.linalg.norm(down, axis=1, keepdims=True),
+              range_max_m=2000.0)
+    seconds = time.perf_counter() - t0
+    logger.debug("radar kernels ready in %.2f s", seconds)
+    return seconds
+
+
+
 class ScanModel(Protocol):
     """What the radar node needs of a model: :class:`RadarModel`, or one that moves with the aircraft and
     re-anchors its frame between scans (its ``flight`` is then the flight in the current frame)."""

@@ -76,9 +76,10 @@ def _config_path(name: str) -> Path:
     return candidate if candidate.is_file() else path
 
 
-def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
-    """Apply ``--set section.key=value`` overrides to a scenario (values parsed as YAML)."""
-    sections: dict[str, Any] = {}
+def _parse_sets(sets: list[str]) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """``--set section.key=value`` items as (``{section: {key: value}}``, ``{key: value}`` for top-level
+    keys), values parsed as YAML."""
+    sections: dict[str, dict[str, Any]] = {}
     top: dict[str, Any] = {}
     for item in sets:
         if "=" not in item:
@@ -92,6 +93,12 @@ def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
             sections.setdefault(section, {})[sub] = parsed
         else:
             top[key] = parsed
+    return sections, top
+
+
+def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
+    """Apply ``--set section.key=value`` overrides to a scenario (values parsed as YAML)."""
+    sections, top = _parse_sets(sets)
     return scenario.with_overrides(**sections, **top) if sections or top else scenario
 
 
@@ -387,14 +394,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
     if args.set:
         data = dict(read_scenario_file(args.sortie))
-        for item in args.set:
-            if "=" not in item or "." not in item.split("=", 1)[0]:
-                raise TerrainMappingError(f"--set {item!r}: expected section.key=value, "
-                                          "e.g. mapper.update_rule=fuse")
-            key, value = item.split("=", 1)
-            section, sub = key.split(".", 1)
-            data[section] = {**dict(data.get(section) or {}), sub: yaml.safe_load(value)}
-        sortie = sortie_from_mapping(data, where=args.sortie)
+        sections, top = _parse_sets(args.set)
+        for section, values in sections.items():
+            data[section] = {**dict(data.get(section) or {}), **values}
+        sortie = sortie_from_mapping({**data, **top}, where=args.sortie)
     else:
         sortie = load_sortie(args.sortie)
     out = check_output_dir(args.out)

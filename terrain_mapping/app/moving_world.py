@@ -237,8 +237,11 @@ class RadarWindow:
     radar: RadarModel = field(init=False)
 
     def place(self, grid: PostGrid) -> None:
-        """Truth, flight and radar of the window ``grid``."""
+        """Truth, flight and radar of the window ``grid``; the tiles it needs are paged in first and the
+        ones it does not hold are dropped (the map side, placed after, reads the same tiles)."""
         west, south, east, north = window_box(grid)
+        self.cache.evict_outside((west, south, east, north))
+        self.cache.ensure((west, south, east, north))
         pad = 2.0 * max(self.cache.lattice.dlat_deg, self.cache.lattice.dlon_deg)
         dem = self.cache.read_window((west - pad, south - pad, east + pad, north + pad),
                                      max_posts=4 * grid.rows * grid.cols)
@@ -417,9 +420,8 @@ class MovingWorld:
                               f"{radar_config.range_max_m:.0f} m lets the frame distort distances by "
                               f"{world.frame_distortion_m:.1f} m (allowed {_MAX_FRAME_DISTORTION_M} m); "
                               "re-anchor more often")
-        cache.ensure(window_box(grid))
-        world.map_side = MapWindow.start(cache, store, grid, mapper_config=map_side.mapper_config)
         radar_side.place(grid)
+        world.map_side = MapWindow.start(cache, store, grid, mapper_config=map_side.mapper_config)
         world.placements.append(Placement(scan_id=0, grid=grid, lattice_origin=_lattice_origin(grid),
                                           seconds=time.perf_counter() - t0, written_posts=0))
         return world
@@ -444,11 +446,8 @@ class MovingWorld:
             return None
         t0 = time.perf_counter()
         self._score(self.map_side.departing(grid))  # scored with the truth they were mapped against
-        box = window_box(grid)
-        self.cache.evict_outside(box)
-        self.cache.ensure(box)
-        written = self.map_side.move_to(grid)
         self.radar_side.place(grid)
+        written = self.map_side.move_to(grid)
         _release_freed_heap()
         placement = Placement(scan_id=scan_id, grid=grid, lattice_origin=_lattice_origin(grid),
                               seconds=time.perf_counter() - t0, written_posts=written)
@@ -509,9 +508,6 @@ class FollowingRadar:
         lat, lon, _ = (float(v) for v in self.side.route.geodetic(t))
         grid = next_window(self.side.grid.frame, lat, lon, config=self.moving, half_m=self.half_m)
         if grid is not None:
-            box = window_box(grid)
-            self.side.cache.evict_outside(box)
-            self.side.cache.ensure(box)
             self.side.place(grid)
             self.placements += 1
         return self.side.radar.scan(scan_id, azimuth_limit_deg)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -40,7 +40,7 @@ from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import parse_start_time
 from terrain_mapping.ros.topics import ROOT_NAMESPACE, check_namespace
 
-__all__ = ["Scenario", "load_scenario", "scenario_from_mapping", "DEFAULT_CONFIG_DIR"]
+__all__ = ["Scenario", "load_scenario", "refuse_unknown_keys", "scenario_from_mapping", "DEFAULT_CONFIG_DIR"]
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 _KEYS = {
@@ -148,15 +148,20 @@ def _namespace(data: Mapping[str, Any], where: str) -> str:
         raise ScenarioError(f"{where}: {exc}") from exc
 
 
+def refuse_unknown_keys(data: Mapping[str, Any], known: Collection[str], *, where: str) -> None:
+    """Raise a :class:`ScenarioError` naming the keys of ``data`` that are not ``known``, and the known ones
+    (scenario, sweep spec and sortie files alike)."""
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {', '.join(unknown)}; known keys: "
+                            f"{', '.join(sorted(known))}")
+
+
 def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
     """Validate a scenario given as a mapping (a parsed YAML document)."""
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{where}: a scenario is a YAML mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - _KEYS)
-    if unknown:
-        raise ScenarioError(
-            f"{where}: unknown key(s) {', '.join(unknown)}; known keys: {', '.join(sorted(_KEYS))}"
-        )
+    refuse_unknown_keys(data, _KEYS, where=where)
     for required in ("terrain", "flight"):
         if required not in data:
             raise ScenarioError(f"{where}: the {required!r} section is missing")

@@ -23,6 +23,7 @@ written to ``<out>/tiles`` under the input tile's name, as DTED Level 2 and a la
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -43,7 +44,18 @@ from radar_sim.scenario_terrain import parse_changes
 from radar_sim.truth import TerrainChange
 from scan_controller.policy import ControllerConfig, make_policy
 from scan_controller.stats_input import controller_input
-from terrain_mapping.app.moving_world import MovingMapConfig, MovingWorld, Placement
+from terrain_mapping.app.moving_world import (
+    FollowingRadar,
+    MapFollower,
+    MapWindow,
+    MovingMapConfig,
+    MovingWorld,
+    Placement,
+    RadarWindow,
+    window_grid,
+    window_half_m,
+)
+from terrain_mapping.app.scenario import Scenario, refuse_unknown_keys
 from terrain_mapping.core.mapper import MapperConfig
 from terrain_mapping.domain.config import from_mapping, read_scenario_file
 from terrain_mapping.domain.errors import ConfigError, DemError, ScenarioError
@@ -88,18 +100,12 @@ def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> So
     """Validate a sortie given as a mapping (a parsed YAML document); errors name the key."""
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{where}: a sortie is a YAML mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - _KEYS)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {', '.join(unknown)}; "
-                            f"known keys: {', '.join(sorted(_KEYS))}")
+    refuse_unknown_keys(data, _KEYS, where=where)
     for required in ("terrain", "route"):
         if required not in data:
             raise ScenarioError(f"{where}: the {required!r} section is missing")
     terrain = _section(data, "terrain", where)
-    bad = sorted(set(terrain) - _TERRAIN_KEYS)
-    if bad:
-        raise ScenarioError(f"{where}: unknown key(s) {', '.join(bad)} in terrain; "
-                            "known keys: changes, source")
+    refuse_unknown_keys(terrain, _TERRAIN_KEYS, where=f"{where}: terrain")
     raw = terrain.get("source")
     source: str | tuple[str, ...]
     if isinstance(raw, str) and raw.strip():
@@ -324,17 +330,8 @@ def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
     index the window the mapper held for that scan: the window of 1″ posts centred on the scan's map
     origin (:func:`~terrain_mapping.app.moving_world.window_grid`).
     """
+    # rclpy only here: the pure loop and `fly --help` run without loading ROS
     from terrain_mapping.app.graph import GraphCores, run_cores_in_process
-    from terrain_mapping.app.moving_world import (
-        FollowingRadar,
-        MapFollower,
-        MapWindow,
-        RadarWindow,
-        window_box,
-        window_grid,
-        window_half_m,
-    )
-    from terrain_mapping.app.scenario import Scenario
 
     out = Path(out_dir)
     with rasterio.Env(GDAL_CACHEMAX=sortie.moving_map.gdal_cache_mb):
@@ -344,7 +341,6 @@ def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
         half = window_half_m(sortie.moving_map, sortie.radar)
         lat, lon, _ = route.geodetic(0.0)
         grid = window_grid(float(lat), float(lon), half)
-        cache.ensure(window_box(grid))
         radar_side = RadarWindow(cache=cache, route=route, changes=sortie.changes, radar_config=sortie.radar,
                                  truth_spacing_m=sortie.moving_map.truth_spacing_m)
         radar_side.place(grid)
@@ -384,12 +380,7 @@ def _fresh_store(out: Path, cache: TileCache) -> TileLayerStore:
     work = out / "work"
     if work.exists():
         shutil.rmtree(work)
-    return TileLayerStore(work, name_of=_input_names(cache))
-
-
-def _input_names(cache: TileCache) -> Callable[[int, int], str]:
-    """The input's relative tile name of a 1° cell where it has a DTED tile there, else the standard one."""
-    return lambda south, west: input_tile_name(cache, south, west)
+    return TileLayerStore(work, name_of=functools.partial(input_tile_name, cache))
 
 
 def write_summary(result: SortieResult, sortie: Sortie, path: str | Path) -> Path:

@@ -84,7 +84,7 @@ from numpy.typing import NDArray
 from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
 from terrain_mapping.app.closed_loop import build_world, run_closed_loop
 from terrain_mapping.app.metrics import METRICS_KEYS, RUNTIME_KEYS, compute_metrics, write_metrics
-from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, load_scenario
+from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, load_scenario, refuse_unknown_keys
 from terrain_mapping.domain.config import read_scenario_file
 from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
 
@@ -223,10 +223,7 @@ def sweep_spec_from_mapping(data: Any, *, where: str = "sweep spec", name: str =
     """
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{where}: a sweep spec is a YAML mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - _SPEC_KEYS)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {', '.join(unknown)}; known keys: "
-                            f"{', '.join(sorted(_SPEC_KEYS))}")
+    refuse_unknown_keys(data, _SPEC_KEYS, where=where)
     fixed = data.get("set") or {}
     axes = data.get("axes")
     if not isinstance(fixed, Mapping):

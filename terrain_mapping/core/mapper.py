@@ -211,10 +211,7 @@ class TerrainMapper:
                  fractional_lookup: FractionalLookup | None = None) -> None:
         self.config = config or MapperConfig()
         self.map = ElevationMap(elevation, prior_sigma_m=self.config.prior_sigma_m)
-        self.point_filter = PointFilter(
-            self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
-            z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
-        )
+        self.point_filter = self._point_filter(cell_lookup, fractional_lookup)
         # Only fuse carries points to their posts: the projection's slope and curvature layers cost a
         # pass over the whole map, which the other rules need not pay. The preload is kept (not copied)
         # so that a switch to fuse while running (:meth:`reconfigure`) can build them from it then.
@@ -231,6 +228,14 @@ class TerrainMapper:
         if self.config.method in ("gmm", "kmeans"):
             # The numba kernels load (or, without a cache, compile) now rather than in the first scan.
             warm_up()
+
+    def _point_filter(self, cell_lookup: CellLookup, fractional_lookup: FractionalLookup | None
+                      ) -> PointFilter:
+        """The point filter of the map as it stands, with these lookups."""
+        return PointFilter(
+            self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
+            z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
+        )
 
     def _uses_fuse(self, config: MapperConfig) -> bool:
         return config.method == "gmm" and config.update_rule == "fuse"
@@ -317,10 +322,7 @@ class TerrainMapper:
             continues where it was. None: the frame did not change.
         """
         self.map = self.map.moved(offset, layers)
-        self.point_filter = PointFilter(
-            self.map.shape, sigma_v_max=self.config.sigma_v_max, z_min_m=self.config.z_min_m,
-            z_max_m=self.config.z_max_m, cell_lookup=cell_lookup, fractional_lookup=fractional_lookup,
-        )
+        self.point_filter = self._point_filter(cell_lookup, fractional_lookup)
         self._preload = preload
         self._fractional_lookup = fractional_lookup
         self._projection = None
