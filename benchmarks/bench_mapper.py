@@ -67,25 +67,45 @@ def radar_scan(surf: Surface, k: int, n: int, rng: np.random.Generator) -> np.nd
     return pts
 
 
-def mapper_times(window_points: int, scans: int, warm: bool, seed: int = 0) -> tuple[float, float, float]:
-    """(p50, p99, max) per-scan ms once the window is full."""
+def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-scan ms and the global model's BIC, once the window is full.
+
+    ``schedule``: ``staggered`` (each K starts warm, and cold once every 12 scans, the K values in turn:
+    the default from 1,000 window points), ``sweep`` (all K cold in the same scan every 12 scans: the
+    default for smaller windows) or ``cold`` (every scan cold, no warm starts).
+    """
     surf = Surface(seed)
     r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
     pre = surf(((c + 0.5) * CELL).ravel(), (WIDTH / 2 - (r + 0.5) * CELL).ravel()).reshape(SHAPE)
-    cfg = MapperConfig(warm_start=warm, max_window_points=max(20000, window_points))
+    cfg = MapperConfig(warm_start=schedule != "cold", max_window_points=max(20000, window_points),
+                       cold_start_stagger_points=0 if schedule == "staggered" else 10**9)
     mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg)
     rng = np.random.default_rng(seed)
     per_scan = round(window_points / cfg.window_scans / (14.0 / 17.0))  # ~14/17 pass the σ_v filter
-    times = []
+    times, bics = [], []
     for k in range(scans + cfg.window_scans):
         res = mapper.process_scan(k, radar_scan(surf, k, per_scan, rng))
         if k >= cfg.window_scans:
             times.append(res.stats.processing_ms)
+            bics.append(res.stats.bic_global)
     w = res.stats.points_window
     t = np.array(times)
-    print(f"  window ~{w:6d} pts  warm={warm!s:5}  p50 {np.percentile(t, 50):7.2f} ms  "
+    print(f"  window ~{w:6d} pts  {schedule:9}  p50 {np.percentile(t, 50):7.2f} ms  "
           f"p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms  (K last {res.stats.k_final})")
-    return float(np.percentile(t, 50)), float(np.percentile(t, 99)), float(t.max())
+    return t, np.array(bics)
+
+
+def schedules(window_points: int, scans: int) -> None:
+    """The three cold-start schedules on the same scans: time, and BIC against a cold sweep every scan."""
+    runs = {name: mapper_times(window_points, scans, name) for name in ("staggered", "sweep", "cold")}
+    cold_bic = runs["cold"][1]
+    for name in ("staggered", "sweep"):
+        t, bic = runs[name]
+        rel = (bic - cold_bic) / np.abs(cold_bic) * 100.0
+        p99_ratio = np.percentile(t, 99) / np.percentile(runs["cold"][0], 99)
+        print(f"    {name:9} vs cold every scan: p99 {p99_ratio:4.2f}x, BIC median {np.median(rel):+.4f} %, "
+              f"worst {rel.max():+.4f} % (negative = lower than cold)")
 
 
 def em_iteration_us(n: int, k: int, repeats: int) -> None:
@@ -145,10 +165,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     fit_gmm_bic(np.random.default_rng(0).normal(size=(100, 3)))  # compile / load the numba cache
-    print("Per-scan mapper time (method gmm, rule replace, nested on), after the window is full:")
+    print("Per-scan mapper time (method gmm, rule replace, nested on), after the window is full, for the "
+          "three cold-start schedules:")
     for n in (1000, 5000, 20000):
-        for warm in (True, False):
-            mapper_times(n, args.scans, warm)
+        schedules(n, args.scans)
     print("One EM iteration (median of 10-iteration runs):")
     for n in (5000, 20000):
         em_iteration_us(n, 5, 5 * args.repeats)

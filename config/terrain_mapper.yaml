@@ -31,7 +31,8 @@
     mapper.min_fit_points: 20  # fewest window points a GMM is fitted on; allowed [1, inf]
     mapper.max_window_points: 20000  # window size bound, points (per scan: this / window_scans); allowed [1, 1e+07]
     mapper.warm_start: true  # start EM from the previous scan's models; allowed true or false
-    mapper.cold_start_every: 12  # with warm_start, a cold sweep every this many scans (0 = never); allowed [0, inf]
+    mapper.cold_start_every: 12  # with warm_start, each K starts cold once every this many scans (0 = never); allowed [0, inf]
+    mapper.cold_start_stagger_points: 1000  # with warm_start, windows of at least this many points start their K values cold in turn, one K per slot of the cycle; smaller windows restart every K in the same scan (0: always in turn); allowed [0, inf]
     mapper.kmeans_k: 3  # k of the K-means baseline; allowed [1, 50]
     mapper.kmeans_reading: spatial  # K-means baseline: what is clustered; spatial (raw x, y, z metres), elevation (z alone: bands that cut through cells) or standardised (x, y, z each scaled to unit std over the window); allowed one of spatial, elevation, standardised
     mapper.prior_sigma_m: 2.0  # fuse: 1-sigma error of the preloaded heights, metres; allowed (0, inf]

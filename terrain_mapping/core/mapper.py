@@ -12,8 +12,12 @@ Per scan (paper §2.1, DESIGN §7):
    (:mod:`terrain_mapping.core.nested`) if enabled; γ_max of the CURRENT scan's points under the final model;
    update rule ``replace`` (paper) or ``fuse`` (ours) with only the current scan's points.
    With ``warm_start``, each K starts EM from the previous scan's model of that K (the window changes by
-   one scan in twelve, so EM needs few iterations); every ``cold_start_every`` scans (and whenever no
-   previous model exists) the sweep starts cold from k-means, so a poor optimum cannot persist.
+   one scan in twelve, so EM needs few iterations). Each K starts cold from k-means (and the split of
+   the K - 1 model) once every ``cold_start_every`` scans, so a poor optimum cannot persist. On a
+   window of ``cold_start_stagger_points`` or more the K values take turns (K = 2, 3, 4, 5 on scans 3,
+   6, 9, 12 of the 12-scan cycle), so no scan pays for four cold starts at once; a smaller window (the
+   paper radar's hold ~200 points, where a cold sweep costs ~1 ms) restarts them all on scan 12, where
+   every K is compared fresh. With no previous model every K starts cold.
    Methods ``averaging`` and ``kmeans`` are the Table 9 baselines (:mod:`terrain_mapping.core.baselines`).
 
 Construction loads the GMM kernels (:func:`terrain_mapping.core.warmup.warm_up`, once per process) for
@@ -91,8 +95,12 @@ class MapperConfig:
     max_window_points: int = param(20000, "window size bound, points (per scan: this / window_scans)",
                                    low=1, high=10_000_000)
     warm_start: bool = param(True, "start EM from the previous scan's models")
-    cold_start_every: int = param(12, "with warm_start, a cold sweep every this many scans (0 = never)",
-                                  low=0)
+    cold_start_every: int = param(
+        12, "with warm_start, each K starts cold once every this many scans (0 = never)", low=0)
+    cold_start_stagger_points: int = param(
+        1000, "with warm_start, windows of at least this many points start their K values cold in turn, "
+        "one K per slot of the cycle; smaller windows restart every K in the same scan (0: always in turn)",
+        low=0)
     kmeans_k: int = param(3, "k of the K-means baseline", low=1, high=50)
     kmeans_reading: KmeansReading = param(
         "spatial", "K-means baseline: what is clustered; spatial (raw x, y, z metres), elevation (z alone: "
@@ -222,7 +230,7 @@ class TerrainMapper:
         self._build_projection()
         self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
         self._warm: dict[int, GaussianMixtureModel] | None = None
-        self._scans_since_cold = 0
+        self._fits_since_start = 0  # fits since the last sweep without previous models: the cycle's clock
         self._nested_cfg = self.config.nested_config()
         self._last_nested: NestedResult | None = None
         if self.config.method in ("gmm", "kmeans"):
@@ -361,19 +369,41 @@ class TerrainMapper:
 
     def _fit(self, window: NDArray[np.float64]) -> GaussianMixtureModel | None:
         cfg = self.config
-        cold = (not cfg.warm_start or self._warm is None
-                or (cfg.cold_start_every > 0 and self._scans_since_cold >= cfg.cold_start_every))
+        warm = None
+        if cfg.warm_start and self._warm is not None:
+            cold = self._cold_ks(window.shape[0])
+            warm = {k: m for k, m in self._warm.items() if k not in cold}
         try:
             sweep = fit_gmm_sweep(window, k_min=cfg.k_min, k_max=cfg.k_max, tol=cfg.tol,
                                   max_iter=cfg.max_iter, seed=cfg.seed, reg_covar=cfg.reg_covar,
-                                  warm=None if cold else self._warm)
+                                  warm=warm)
         except GmmError as exc:
             logger.debug("no GMM this scan: %s", exc)
             return None
-        self._scans_since_cold = 1 if cold else self._scans_since_cold + 1
+        self._fits_since_start = 1 if warm is None else self._fits_since_start + 1
         if cfg.warm_start:
             self._warm = dict(sweep.models)
         return sweep.best
+
+    def _cold_ks(self, n_points: int) -> frozenset[int]:
+        """The K values that start cold in this scan's sweep on ``n_points`` window points, when previous
+        models exist.
+
+        The cycle is ``cold_start_every`` fits long and starts at the sweep without previous models
+        (fit 0, all cold). Staggered, K number ``j`` of ``n`` (0-based) is cold at fit ``(j + 1) *
+        every // n`` of each cycle, so the largest K is cold on the fit where the unstaggered schedule
+        restarts them all. Both schedules share the clock: a window that grows past the threshold (or
+        shrinks below it) mid-cycle may skip or repeat one K's cold start in that cycle, no more.
+        """
+        cfg = self.config
+        every = cfg.cold_start_every
+        if every == 0:
+            return frozenset()
+        slot = self._fits_since_start % every
+        ks = range(cfg.k_min, cfg.k_max + 1)
+        if n_points < cfg.cold_start_stagger_points:
+            return frozenset(ks) if slot == 0 else frozenset()
+        return frozenset(k for j, k in enumerate(ks) if (j + 1) * every // len(ks) % every == slot)
 
     def _at_posts(self, scan: FilteredScan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each point's height carried to its post and its vertical 1-σ there, metres (``fuse``).

@@ -139,6 +139,65 @@ def test_results_are_deterministic_by_seed() -> None:
         assert a.stats.bic_final == b.stats.bic_final
 
 
+def cold_starts(config: MapperConfig, scans: int, monkeypatch: pytest.MonkeyPatch, n: int = 300
+                ) -> list[set[int]]:
+    """The K values each scan's sweep started cold (no warm model given for them)."""
+    import terrain_mapping.core.mapper as mapper_module
+
+    seen: list[set[int]] = []
+    real = mapper_module.fit_gmm_sweep
+
+    def spy(points: object, **kw: object) -> object:
+        warm = kw["warm"] or {}
+        seen.append(set(range(config.k_min, config.k_max + 1)) - set(warm))  # type: ignore[arg-type]
+        return real(points, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(mapper_module, "fit_gmm_sweep", spy)
+    mapper = TerrainMapper(preload(), lookup, config)
+    for k in range(scans):
+        mapper.process_scan(k, scan(k, n=n))
+    return seen
+
+
+def test_each_k_starts_cold_once_a_cycle_in_its_own_scan(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen = cold_starts(MapperConfig(nested=False, cold_start_stagger_points=0), 26, monkeypatch)
+    assert seen[0] == {2, 3, 4, 5}  # no previous models
+    cold_at = {fit: ks for fit, ks in enumerate(seen) if ks and fit > 0}
+    assert cold_at == {3: {2}, 6: {3}, 9: {4}, 12: {5}, 15: {2}, 18: {3}, 21: {4}, 24: {5}}
+
+
+@pytest.mark.parametrize(("n", "stagger_points", "staggered"), [
+    (400, 1000, True),   # windows of 1,300 to 4,000 points take turns by default
+    (60, 1000, False),   # windows under 600 points (the paper radar's size) restart every K together
+    (300, 10**6, False),
+])
+def test_small_windows_restart_every_k_in_one_scan(monkeypatch: pytest.MonkeyPatch, n: int,
+                                                   stagger_points: int, staggered: bool) -> None:
+    seen = cold_starts(MapperConfig(nested=False, cold_start_stagger_points=stagger_points), 26,
+                       monkeypatch, n=n)
+    if staggered:
+        assert [fit for fit, ks in enumerate(seen) if ks] == [0, 3, 6, 9, 12, 15, 18, 21, 24]
+    else:
+        assert [fit for fit, ks in enumerate(seen) if ks] == [0, 12, 24]
+        assert seen[12] == seen[24] == {2, 3, 4, 5}
+
+
+def test_a_cycle_shorter_than_the_k_range_still_restarts_every_k(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen = cold_starts(MapperConfig(nested=False, cold_start_every=2, cold_start_stagger_points=0), 7,
+                       monkeypatch)
+    assert all(set().union(*seen[i:i + 2]) == {2, 3, 4, 5} for i in range(1, 6))
+
+
+@pytest.mark.parametrize("stagger_points", [0, 10**6])
+def test_scheduled_cold_starts_keep_the_bic_of_a_cold_sweep(stagger_points: int) -> None:
+    config = MapperConfig(nested=False, cold_start_stagger_points=stagger_points)
+    warm = TerrainMapper(preload(), lookup, config)
+    cold = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=False))
+    for k in range(26):
+        a, b = warm.process_scan(k, scan(k)), cold.process_scan(k, scan(k))
+        assert a.stats.bic_global <= b.stats.bic_global + 0.005 * abs(b.stats.bic_global)
+
+
 def test_warm_start_keeps_the_bic_of_a_cold_sweep() -> None:
     warm = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=True, cold_start_every=0))
     cold = TerrainMapper(preload(), lookup, MapperConfig(nested=False, warm_start=False))
