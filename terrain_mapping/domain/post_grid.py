@@ -91,6 +91,19 @@ class PostGrid:
         """(rows, cols)."""
         return (int(self.rows), int(self.cols))
 
+    def offset_to(self, other: PostGrid) -> tuple[int, int] | None:
+        """``(dr, dc)`` such that post ``(r, c)`` of ``other`` is post ``(r + dr, c + dc)`` of this grid, or
+        None if the two are not windows of one post lattice (other spacing, or origins apart by a
+        fraction of a post)."""
+        if (self.dlat_deg, self.dlon_deg) != (other.dlat_deg, other.dlon_deg):
+            return None
+        fr = (self.north_deg - other.north_deg) / self.dlat_deg
+        fc = (other.west_deg - self.west_deg) / self.dlon_deg
+        dr, dc = round(fr), round(fc)
+        if max(abs(fr - dr), abs(fc - dc)) > 1e-6:
+            return None
+        return int(dr), int(dc)
+
     @property
     def transform(self) -> Affine:
         """rasterio affine of the cells (pixel-is-area, pixel centres on the posts)."""

@@ -307,8 +307,8 @@ class TerrainMapperNode(Node):
         if mismatch is not None and self._follow is not None and scan.map_origin_deg is not None:
             moved = self._follow(scan.map_origin_deg)  # the radar re-anchored: the map moves with it
             if moved is not None:
+                self._footprints = carried_footprints(self._footprints, self.grid, moved)
                 self.grid = moved
-                self._footprints.clear()  # they number the old window's posts
                 mismatch = map_origin_mismatch(scan.map_origin_deg, self.map_origin_deg)
         if mismatch is not None:
             self.sequence.note_refused(scan.scan_id)
@@ -440,6 +440,24 @@ class TerrainMapperNode(Node):
 def _stamp_ns(header: Any) -> int:
     """A header's stamp in ns since the epoch."""
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def carried_footprints(footprints: deque[tuple[int, int, int, int]], old: PostGrid, new: PostGrid
+                       ) -> deque[tuple[int, int, int, int]]:
+    """Scan footprints ``(row_min, row_max, col_min, col_max)`` on window ``old`` renumbered as posts of
+    window ``new`` (clipped to it; those wholly outside dropped), so the published region goes on covering
+    the recent scans across a re-anchoring. Empty if the windows are not on one post lattice."""
+    out: deque[tuple[int, int, int, int]] = deque(maxlen=footprints.maxlen)
+    offset = old.offset_to(new)
+    if offset is None:
+        return out
+    dr, dc = offset
+    for r0, r1, c0, c1 in footprints:
+        r0, r1 = max(r0 - dr, 0), min(r1 - dr, new.rows - 1)
+        c0, c1 = max(c0 - dc, 0), min(c1 - dc, new.cols - 1)
+        if r0 <= r1 and c0 <= c1:
+            out.append((r0, r1, c0, c1))
+    return out
 
 
 def save_map_geotiff(path: str, mapper: TerrainMapper, grid: PostGrid) -> Path:

@@ -218,3 +218,16 @@ def test_nan_aware_resampling_renormalises_but_keeps_posts_without_valid_neighbo
     assert np.isnan(loose[1])  # all four neighbours void
     strict = sample_dem(dem, [lon_mid], [lat_mid], strict=True)
     assert np.isnan(strict[0])
+
+
+def test_offset_to_numbers_one_windows_posts_in_another_of_the_same_lattice() -> None:
+    a = PostGrid(north_deg=37.0, west_deg=-84.0, dlat_deg=1 / 3600, dlon_deg=1 / 3600, rows=50, cols=60)
+    b = PostGrid(north_deg=37.0 - 7 / 3600, west_deg=-84.0 + 11 / 3600, dlat_deg=1 / 3600, dlon_deg=1 / 3600,
+                 rows=40, cols=40)
+    assert a.offset_to(b) == (7, 11) and b.offset_to(a) == (-7, -11)
+    np.testing.assert_allclose(b.latlon_of_cells(3, 4), a.latlon_of_cells(3 + 7, 4 + 11))
+    half_post = PostGrid(north_deg=37.0 - 0.5 / 3600, west_deg=-84.0, dlat_deg=1 / 3600, dlon_deg=1 / 3600,
+                         rows=40, cols=40)
+    other_spacing = PostGrid(north_deg=37.0, west_deg=-84.0, dlat_deg=3 / 3600, dlon_deg=3 / 3600, rows=9,
+                             cols=9)
+    assert a.offset_to(half_post) is None and a.offset_to(other_spacing) is None

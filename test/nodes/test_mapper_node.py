@@ -376,3 +376,24 @@ def test_mapper_node_refuses_invalid_parameters_and_a_missing_source(world, tmp_
             TerrainMapperNode(
                 context=context, parameter_overrides=[Parameter("map.terrain_source", value=str(missing))]
             )
+
+
+def test_recent_footprints_are_renumbered_into_the_window_the_map_moves_to() -> None:
+    from collections import deque
+
+    from terrain_mapping.domain.post_grid import PostGrid
+    from terrain_mapping.nodes.terrain_mapper import carried_footprints
+
+    post = 1 / 3600
+    old = PostGrid(north_deg=37.0, west_deg=-84.0, dlat_deg=post, dlon_deg=post, rows=100, cols=100)
+    new = PostGrid(north_deg=37.0 - 40 * post, west_deg=-84.0 + 30 * post, dlat_deg=post, dlon_deg=post,
+                   rows=100, cols=100)
+    recent = deque([(50, 60, 40, 45), (45, 55, 20, 35), (0, 10, 0, 10)], maxlen=12)
+    moved = carried_footprints(recent, old, new)
+    # the second straddles the new window's west edge; the third lies wholly outside it
+    assert list(moved) == [(10, 20, 10, 15), (5, 15, 0, 5)] and moved.maxlen == 12
+    for (r0, _, c0, _), (nr0, _, nc0, _) in zip(recent, moved, strict=False):
+        if c0 >= 30:
+            np.testing.assert_allclose(old.latlon_of_cells(r0, c0), new.latlon_of_cells(nr0, nc0))
+    other = PostGrid(north_deg=37.0, west_deg=-84.0, dlat_deg=3 * post, dlon_deg=3 * post, rows=9, cols=9)
+    assert not carried_footprints(recent, old, other)
