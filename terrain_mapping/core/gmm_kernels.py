@@ -731,6 +731,84 @@ def _block_log_likelihood_f32(mx, ssum, nb, group):  # pragma: no cover - compil
     return total
 
 
+@njit(fastmath=FASTMATH)
+def _f32_scratch(kk):  # pragma: no cover - compiled
+    """The buffers of :func:`_em_step_f32` for K = ``kk``, allocated once per fit (a tuple numba passes
+    by reference): ``pc``, ``logdet`` (float64), ``pc32``, ``mu32``, ``base32``, ``lp``, ``mx_a``,
+    ``mx_b``, ``ssum`` (float32), ``nk``, ``sx``, ``sxx`` (float64) and the points per ``log`` of
+    :func:`_block_log_likelihood_f32`."""
+    group = max(1, min(F32_BLOCK, int(600.0 / math.log(kk + 1.0))))  # kk ** group < 1e260
+    return (np.empty((kk, 6)), np.empty(kk), np.empty((kk, 6), dtype=np.float32),
+            np.empty((kk, 3), dtype=np.float32), np.empty(kk, dtype=np.float32),
+            np.empty((kk, F32_BLOCK), dtype=np.float32), np.empty(F32_BLOCK, dtype=np.float32),
+            np.empty(F32_BLOCK, dtype=np.float32), np.empty(F32_BLOCK, dtype=np.float32),
+            np.empty(kk), np.empty((kk, 3)), np.empty((kk, 6)), group)
+
+
+@njit(fastmath=FASTMATH)
+def _em_step_f32(xs, weights, means, covs, reg, scratch):  # pragma: no cover - compiled
+    """One EM iteration with a float32 E-step and float32 block moments, parameters updated in place.
+
+    The one E+M implementation of :func:`em_f32` and :func:`em_f32_squarem`.
+
+    Parameters
+    ----------
+    xs : ndarray of float32, shape (3, N)
+        Points centred by the caller, one row per coordinate, input units.
+    weights, means, covs : ndarray, shapes (K,), (K, 3), (K, 3, 3), float64
+        Input: the parameters theta; output: the M-step's ``F(theta)``. The means pass through float32
+        first (the moments are taken about the float32 means).
+    reg : float
+        Added to every covariance diagonal in the M-step, squared input units.
+    scratch : tuple
+        From :func:`_f32_scratch` for this K.
+
+    Returns
+    -------
+    mean_ll : float
+        Mean log-likelihood per point of theta (before the M-step).
+    ok : bool
+        False if a covariance of theta failed :func:`chol_factors`; the parameters are then untouched.
+    """
+    pc, logdet, pc32, mu32, base32, lp, mx_a, mx_b, ssum, nk, sx, sxx, group = scratch
+    n, kk = xs.shape[1], weights.shape[0]
+    if not chol_factors(covs, pc, logdet):
+        return -np.inf, False
+    for k in range(kk):
+        base32[k] = np.float32(math.log(weights[k]) + logdet[k] - 0.5 * LOG_2PI_3)
+        for a in range(6):
+            pc32[k, a] = np.float32(pc[k, a])
+        for a in range(3):
+            mu32[k, a] = np.float32(means[k, a])
+            means[k, a] = np.float64(mu32[k, a])  # the reference point of this iteration's moments
+    nk[:] = 0.0
+    sx[:, :] = 0.0
+    sxx[:, :] = 0.0
+    total = 0.0
+    for b0 in range(0, n, F32_BLOCK):
+        nb = min(F32_BLOCK, n - b0)
+        x0 = xs[0, b0:b0 + nb]
+        x1 = xs[1, b0:b0 + nb]
+        x2 = xs[2, b0:b0 + nb]
+        for k in range(kk):
+            if k % 2 == 0:
+                _log_density_f32(x0, x1, x2, nb, mu32, pc32, base32, k, lp, mx_b, mx_a, k == 0)
+            else:
+                _log_density_f32(x0, x1, x2, nb, mu32, pc32, base32, k, lp, mx_a, mx_b, False)
+        mx = mx_a if kk % 2 == 1 else mx_b
+        for j in range(nb):
+            ssum[j] = _ZERO
+        for k in range(kk):
+            _exp_sum_f32(lp, k, mx, ssum, nb)
+        total += _block_log_likelihood_f32(mx, ssum, nb, group)
+        for j in range(nb):
+            ssum[j] = _ONE / ssum[j]
+        for k in range(kk):
+            block_moments(x0, x1, x2, nb, mu32, k, lp, ssum, _ZERO, nk, sx, sxx)
+    m_step(nk, sx, sxx, reg, n, weights, means, covs)
+    return total / n, True
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def em_f32(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover - compiled
     """EM iterations with a float32 E-step and float32 block moments; parameters updated in place.
@@ -760,60 +838,15 @@ def em_f32(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no c
     n_iter, converged, ok : int, bool, bool
         As :func:`em`; ``ok`` False if a covariance failed the Cholesky factorisation.
     """
-    n, kk = xs.shape[1], weights.shape[0]
-    pc = np.empty((kk, 6))
-    logdet = np.empty(kk)
-    pc32 = np.empty((kk, 6), dtype=np.float32)
-    mu32 = np.empty((kk, 3), dtype=np.float32)
-    base32 = np.empty(kk, dtype=np.float32)
-    lp = np.empty((kk, F32_BLOCK), dtype=np.float32)
-    mx_a = np.empty(F32_BLOCK, dtype=np.float32)
-    mx_b = np.empty(F32_BLOCK, dtype=np.float32)
-    ssum = np.empty(F32_BLOCK, dtype=np.float32)
-    nk = np.empty(kk)
-    sx = np.empty((kk, 3))
-    sxx = np.empty((kk, 6))
-    group = max(1, min(F32_BLOCK, int(600.0 / math.log(kk + 1.0))))  # kk ** group < 1e260
+    scratch = _f32_scratch(weights.shape[0])
     prev = -np.inf
     n_iter = 0
     for it in range(max_iter):
-        if not chol_factors(covs, pc, logdet):
+        cur, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
+        if not ok:
             return n_iter, False, False
-        for k in range(kk):
-            base32[k] = np.float32(math.log(weights[k]) + logdet[k] - 0.5 * LOG_2PI_3)
-            for a in range(6):
-                pc32[k, a] = np.float32(pc[k, a])
-            for a in range(3):
-                mu32[k, a] = np.float32(means[k, a])
-                means[k, a] = np.float64(mu32[k, a])  # the reference point of this iteration's moments
-        nk[:] = 0.0
-        sx[:, :] = 0.0
-        sxx[:, :] = 0.0
-        total = 0.0
-        for b0 in range(0, n, F32_BLOCK):
-            nb = min(F32_BLOCK, n - b0)
-            x0 = xs[0, b0:b0 + nb]
-            x1 = xs[1, b0:b0 + nb]
-            x2 = xs[2, b0:b0 + nb]
-            for k in range(kk):
-                if k % 2 == 0:
-                    _log_density_f32(x0, x1, x2, nb, mu32, pc32, base32, k, lp, mx_b, mx_a, k == 0)
-                else:
-                    _log_density_f32(x0, x1, x2, nb, mu32, pc32, base32, k, lp, mx_a, mx_b, False)
-            mx = mx_a if kk % 2 == 1 else mx_b
-            for j in range(nb):
-                ssum[j] = _ZERO
-            for k in range(kk):
-                _exp_sum_f32(lp, k, mx, ssum, nb)
-            total += _block_log_likelihood_f32(mx, ssum, nb, group)
-            for j in range(nb):
-                ssum[j] = _ONE / ssum[j]
-            for k in range(kk):
-                block_moments(x0, x1, x2, nb, mu32, k, lp, ssum, _ZERO, nk, sx, sxx)
-        cur = total / n
         trace[it] = cur
         n_iter = it + 1
-        m_step(nk, sx, sxx, reg, n, weights, means, covs)
         if abs(cur - prev) < tol:
             return n_iter, True, True
         prev = cur
