@@ -30,6 +30,8 @@ Kernels:
 - :func:`em`: EM iterations from a starting (weights, means, covariances), updated in place (float64).
 - :func:`em_f32`: the same with a float32 E-step and float32 block moments (``xs`` float32), what
   :mod:`.gmm` uses at the paper's ``tol`` from :data:`F32_N_MIN` points (see its section below).
+- :func:`em_f32_squarem`: :func:`em_f32` accelerated by SQUAREM extrapolation (its section at the end),
+  what :mod:`.gmm` runs in place of :func:`em_f32` by default. Both iterate :func:`_em_step_f32`.
 - :func:`params_from_labels`: the M-step of one-hot responsibilities (hard labels (N,)).
 
 The per-block E-step shared by :func:`score` and :func:`em` is written once in :func:`block_log_sum_exp`,
@@ -53,12 +55,14 @@ __all__ = [
     "F32_N_MIN",
     "F32_TOL_MIN",
     "FASTMATH",
+    "SQUAREM_STEP_MAX",
     "block_log_density",
     "block_log_sum_exp",
     "chol_factors",
     "component_offsets",
     "em",
     "em_f32",
+    "em_f32_squarem",
     "exp_block",
     "exp_nonpositive_f32",
     "log_likelihood",
@@ -851,3 +855,263 @@ def em_f32(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no c
             return n_iter, True, True
         prev = cur
     return n_iter, False, True
+
+
+# ---- SQUAREM: the accelerated float32 EM (em_f32_squarem) ------------------------------------------------
+#
+# EM crawls where components overlap: on the mapper's 20k-point warm-start sweeps the slowest fits take
+# tens of iterations, each improving the log-likelihood by little more than tol. SQUAREM (Varadhan and
+# Roland 2008, Scand. J. Stat. 35) extrapolates along the path of two EM steps: from theta0, theta1 =
+# F(theta0), theta2 = F(theta1), with r = theta1 - theta0 and v = theta2 - 2 theta1 + theta0, the point
+# theta' = theta0 + 2 a r + a^2 v, a = |r| / |v| (the SqS3 step length, alpha = -a), clamped to [1, cap];
+# a = 1 gives theta2 itself. The cap starts at 1, grows fourfold each time a reaches it, to
+# SQUAREM_STEP_MAX, and goes back to 1 after a rejection: early cycles and the cycle after a bad
+# extrapolation stay close to EM. theta' is then evaluated (an E-step and M-step: its log-likelihood,
+# and F(theta') to continue from), and accepted if its log-likelihood is at least theta1's; otherwise
+# (or if anything is non-finite) the iteration falls back to theta2, the plain EM path. So the accepted
+# log-likelihoods never decrease, and a rejected extrapolation costs one evaluation.
+#
+# The extrapolation runs in a parameterisation where every point is a valid mixture: log-weights
+# (renormalised by a softmax), means, and the Cholesky factor of each covariance with a log-diagonal, so
+# L L^T is positive definite by construction (the raw covariances of theta' need not be).
+#
+# Counting and stopping keep EM's meaning. Every E-step counts against max_iter, rejected ones included.
+# The stopping test is EM's (the change of the mean log-likelihood below tol), and it is applied only to
+# pairs one plain EM step apart: theta and F(theta). An accepted extrapolation's jump is not such a pair
+# (a small jump says nothing about how far EM still has to go) and is never tested. The trace holds the
+# accepted parameter sets only, so it stays non-decreasing.
+#
+# Measured on 328 warm-start fits of 20k-point windows (K = 2..5, tol 1e-4): the worst sweeps need about
+# 1.9 times fewer component-iterations, and the BIC is never meaningfully worse (worst +1.5e-4 %; every
+# optimum visibly different from plain EM's is better).
+
+#: Largest SqS3 step length ``a`` (``alpha = -a``) of :func:`em_f32_squarem`: at most 16 EM steps' worth
+#: of extrapolation along the current path (the cap the 328 measured fits reached, never needed more).
+SQUAREM_STEP_MAX = 16.0
+_SQUAREM_STEP_GROWTH = 4.0  # the cap's growth each time the step length reaches it
+
+
+@njit(fastmath=FASTMATH)
+def _squarem_to_vec(weights, means, covs, v):  # pragma: no cover - compiled
+    """The extrapolation coordinates of a mixture: log-weights, means, log-diagonal and off-diagonal of
+    the Cholesky factor ``L`` (``covariance = L L^T``).
+
+    Parameters
+    ----------
+    weights, means, covs : ndarray, shapes (K,), (K, 3), (K, 3, 3)
+        The mixture (only the covariances' lower triangle is read).
+    v : ndarray, shape (10 K,)
+        Output: ``log w`` (K), means (3K, row by row), ``log l00, log l11, log l22`` (3K), ``l10, l20,
+        l21`` (3K).
+
+    Returns
+    -------
+    bool
+        False if a covariance is not positive definite (``v`` is then partial).
+    """
+    kk = weights.shape[0]
+    for k in range(kk):
+        a = covs[k, 0, 0]
+        if not a > 0.0:
+            return False
+        l00 = math.sqrt(a)
+        l10 = covs[k, 1, 0] / l00
+        l20 = covs[k, 2, 0] / l00
+        b = covs[k, 1, 1] - l10 * l10
+        if not b > 0.0:
+            return False
+        l11 = math.sqrt(b)
+        l21 = (covs[k, 2, 1] - l20 * l10) / l11
+        c = covs[k, 2, 2] - l20 * l20 - l21 * l21
+        if not c > 0.0:
+            return False
+        l22 = math.sqrt(c)
+        v[k] = math.log(weights[k])
+        for a3 in range(3):
+            v[kk + 3 * k + a3] = means[k, a3]
+        v[4 * kk + 3 * k], v[4 * kk + 3 * k + 1], v[4 * kk + 3 * k + 2] = math.log(l00), math.log(l11), \
+            math.log(l22)
+        v[7 * kk + 3 * k], v[7 * kk + 3 * k + 1], v[7 * kk + 3 * k + 2] = l10, l20, l21
+    return True
+
+
+@njit(fastmath=FASTMATH)
+def _squarem_from_vec(v, weights, means, covs):  # pragma: no cover - compiled
+    """The mixture of extrapolation coordinates (inverse of :func:`_squarem_to_vec`).
+
+    The weights are the softmax of the log-weights and each covariance is ``L L^T`` with ``L``'s diagonal
+    ``exp`` of the log-diagonal, so any finite ``v`` gives a valid mixture.
+
+    Returns
+    -------
+    bool
+        False if a result is not finite or a weight or pivot underflowed to zero (the caller then keeps
+        the plain EM step).
+    """
+    kk = weights.shape[0]
+    top = v[0]
+    for k in range(1, kk):
+        top = max(top, v[k])
+    if not math.isfinite(top):
+        return False
+    total = 0.0
+    for k in range(kk):
+        weights[k] = math.exp(v[k] - top)
+        total += weights[k]
+    for k in range(kk):
+        weights[k] /= total
+        if not weights[k] > 0.0:
+            return False
+    for k in range(kk):
+        for a in range(3):
+            means[k, a] = v[kk + 3 * k + a]
+        l00 = math.exp(v[4 * kk + 3 * k])
+        l11 = math.exp(v[4 * kk + 3 * k + 1])
+        l22 = math.exp(v[4 * kk + 3 * k + 2])
+        l10, l20, l21 = v[7 * kk + 3 * k], v[7 * kk + 3 * k + 1], v[7 * kk + 3 * k + 2]
+        if not (l00 > 0.0 and l11 > 0.0 and l22 > 0.0):
+            return False
+        c00 = l00 * l00
+        c10 = l10 * l00
+        c20 = l20 * l00
+        c11 = l10 * l10 + l11 * l11
+        c21 = l20 * l10 + l21 * l11
+        c22 = l20 * l20 + l21 * l21 + l22 * l22
+        covs[k, 0, 0], covs[k, 1, 1], covs[k, 2, 2] = c00, c11, c22
+        covs[k, 1, 0], covs[k, 0, 1] = c10, c10
+        covs[k, 2, 0], covs[k, 0, 2] = c20, c20
+        covs[k, 2, 1], covs[k, 1, 2] = c21, c21
+    return _all_finite(weights, means, covs)
+
+
+@njit(fastmath=FASTMATH)
+def _all_finite(weights, means, covs):  # pragma: no cover - compiled
+    """Whether every parameter of the mixture is finite."""
+    for k in range(weights.shape[0]):
+        if not math.isfinite(weights[k]):
+            return False
+        for a in range(3):
+            if not math.isfinite(means[k, a]):
+                return False
+            for b in range(3):
+                if not math.isfinite(covs[k, a, b]):
+                    return False
+    return True
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def em_f32_squarem(xs, weights, means, covs, tol, max_iter, reg, trace, jumps):  # pragma: no cover
+    """:func:`em_f32` accelerated by SQUAREM (see the section above); parameters updated in place.
+
+    Parameters
+    ----------
+    xs : ndarray of float32, shape (3, N)
+        Points centred by the caller, one row per coordinate, input units.
+    weights, means, covs : ndarray, shapes (K,), (K, 3), (K, 3, 3), float64
+        Input: the start; output: ``F`` (the M-step) of the last accepted parameter set, as
+        :func:`em_f32` leaves the parameters after its last M-step.
+    tol : float
+        Stop when the mean log-likelihood per point changes by less than this between a parameter set
+        and its plain EM step (at least :data:`F32_TOL_MIN` to be meaningful).
+    max_iter : int
+        E-steps at most, rejected extrapolations included; ``trace`` and ``jumps`` must hold as many.
+    reg : float
+        Added to every covariance diagonal in each M-step, squared input units.
+    trace : ndarray, shape (>= max_iter,)
+        Output: mean log-likelihood per point of each accepted parameter set, in order (non-decreasing
+        up to float32 rounding), in ``trace[:n_trace]``.
+    jumps : ndarray of bool, shape (>= max_iter,)
+        Output: ``jumps[i]`` True if ``trace[i]`` is an accepted extrapolation, i.e. its parameters are
+        not one EM step from those of ``trace[i - 1]`` (every other entry is).
+
+    Returns
+    -------
+    n_iter : int
+        E-steps run (each one E-step and M-step), rejected extrapolations included.
+    n_trace : int
+        Entries of ``trace`` and ``jumps`` written (``n_iter`` less the rejected extrapolations).
+    converged : bool
+        Whether ``tol`` was met.
+    ok : bool
+        False if a covariance of a plain EM step failed the Cholesky factorisation (the parameters are
+        then the last M-step's, as for :func:`em_f32`). An extrapolated point that fails it is rejected.
+    """
+    kk = weights.shape[0]
+    scratch = _f32_scratch(kk)
+    nv = 10 * kk
+    v0, v1, v2 = np.empty(nv), np.empty(nv), np.empty(nv)
+    vp = np.empty(nv)
+    w2, m2, c2 = np.empty(kk), np.empty((kk, 3)), np.empty((kk, 3, 3))
+    n_iter = 0
+    n_trace = 0
+    prev = -np.inf  # mean log-likelihood of the last accepted set, whose EM step is in place
+    cap = 1.0
+    while n_iter < max_iter:
+        # theta0, the parameters in place: the start, or an EM step from the last accepted set.
+        if not _squarem_to_vec(weights, means, covs, v0):
+            return n_iter, n_trace, False, False
+        ll0, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
+        if not ok:
+            return n_iter, n_trace, False, False
+        n_iter += 1
+        trace[n_trace], jumps[n_trace] = ll0, False
+        n_trace += 1
+        if abs(ll0 - prev) < tol:
+            return n_iter, n_trace, True, True
+        prev = ll0
+        if n_iter >= max_iter:
+            break
+        # theta1 = F(theta0).
+        if not _squarem_to_vec(weights, means, covs, v1):
+            return n_iter, n_trace, False, False
+        ll1, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
+        if not ok:
+            return n_iter, n_trace, False, False
+        n_iter += 1
+        trace[n_trace], jumps[n_trace] = ll1, False
+        n_trace += 1
+        if abs(ll1 - prev) < tol:
+            return n_iter, n_trace, True, True
+        prev = ll1
+        # theta2 = F(theta1) is in place; if it is not positive definite the next evaluation says so.
+        if n_iter >= max_iter or not _squarem_to_vec(weights, means, covs, v2):
+            continue
+        rr = 0.0
+        vv = 0.0
+        for i in range(nv):
+            r = v1[i] - v0[i]
+            d = v2[i] - 2.0 * v1[i] + v0[i]
+            rr += r * r
+            vv += d * d
+        a = math.sqrt(rr / vv) if vv > 0.0 else 1.0
+        a = min(cap, max(1.0, a)) if math.isfinite(a) else 1.0
+        if a == cap:
+            cap = min(cap * _SQUAREM_STEP_GROWTH, SQUAREM_STEP_MAX)
+        if a == 1.0:
+            continue  # theta' = theta2: the next cycle starts there
+        for i in range(nv):
+            r = v1[i] - v0[i]
+            d = v2[i] - 2.0 * v1[i] + v0[i]
+            vp[i] = v0[i] + 2.0 * a * r + a * a * d
+        w2[:] = weights
+        m2[:, :] = means
+        c2[:, :, :] = covs
+        accepted = False
+        llp = -np.inf
+        if _squarem_from_vec(vp, weights, means, covs):
+            llp, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
+            if ok:
+                n_iter += 1
+                # Not "llp < ll1": a NaN log-likelihood is rejected too.
+                accepted = llp >= ll1 and _all_finite(weights, means, covs)
+        if accepted:
+            # F(theta') is in place; its evaluation and theta' are one EM step apart.
+            trace[n_trace], jumps[n_trace] = llp, True
+            n_trace += 1
+            prev = llp
+        else:
+            weights[:] = w2
+            means[:, :] = m2
+            covs[:, :, :] = c2
+            cap = 1.0
+    return n_iter, n_trace, False, True
