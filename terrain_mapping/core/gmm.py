@@ -23,7 +23,10 @@ statistics are accumulated around each component's previous mean, which keeps th
 free of cancellation. With ``precision="auto"`` (the default), ``tol >= 1e-4`` and at least 500 points
 the iterations run in float32 (:func:`.gmm_kernels.em_f32`: eight points per SIMD instruction
 instead of four; the stopping test keeps scikit-learn's meaning because the float32 change of the mean
-log-likelihood is within 1.4 % of ``tol`` of the float64 one); the returned model is scored in
+log-likelihood is within 1.4 % of ``tol`` of the float64 one), accelerated by SQUAREM
+(:func:`.gmm_kernels.em_f32_squarem`: an extrapolation along each pair of EM steps, kept only if it
+does not lower the log-likelihood; the stopping test is still applied to one plain EM step, and
+every E-step counts against ``max_iter``); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
 positive definiteness (degenerate points) is run again in float64. ``precision="float64"`` runs every
 iteration in float64. A sweep validates, centres and converts the points once for all its fits.
@@ -51,6 +54,7 @@ from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
     "EM_PRECISIONS",
+    "SQUAREM",
     "EmPrecision",
     "GmmError",
     "InsufficientPointsError",
@@ -74,6 +78,10 @@ _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
+#: Whether the float32 iteration is accelerated by SQUAREM (:func:`.gmm_kernels.em_f32_squarem`);
+#: False runs plain :func:`.gmm_kernels.em_f32` (the benchmarks compare the two). The float64
+#: iteration (fewer than 500 points, a smaller ``tol``, ``precision="float64"``) is plain EM either way.
+SQUAREM = True
 
 
 class GmmError(TerrainMappingError, ValueError):
@@ -152,9 +160,11 @@ class GaussianMixtureModel:
     converged : bool
         Whether EM met ``tol`` within ``max_iter`` iterations.
     n_iter : int
-        EM iterations run.
-    loglik_trace : ndarray, shape (n_iter,)
-        Mean log-likelihood per point at the E-step of each iteration (non-decreasing up to rounding).
+        EM iterations run (E-steps; with :data:`SQUAREM` rejected extrapolations included).
+    loglik_trace : ndarray, shape (<= n_iter,)
+        Mean log-likelihood per point at the E-step of each iteration (non-decreasing up to rounding);
+        with :data:`SQUAREM`, of each accepted parameter set (as many as ``n_iter`` less the rejected
+        extrapolations).
     n_points : int
         Number of points the model was fitted on.
     """
@@ -403,14 +413,21 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
     single = precision == "auto" and tol >= gmm_kernels.F32_TOL_MIN and p.n >= gmm_kernels.F32_N_MIN
     if single:
         start = weights.copy(), means.copy(), covs.copy()
-        n_iter, converged, ok = gmm_kernels.em_f32(p.xs32, weights, means, covs, tol, max_iter, reg_covar,
-                                                   trace)
+        if SQUAREM:
+            jumps = np.empty(max_iter, dtype=np.bool_)
+            n_iter, n_trace, converged, ok = gmm_kernels.em_f32_squarem(p.xs32, weights, means, covs, tol,
+                                                                        max_iter, reg_covar, trace, jumps)
+        else:
+            n_iter, converged, ok = gmm_kernels.em_f32(p.xs32, weights, means, covs, tol, max_iter,
+                                                       reg_covar, trace)
+            n_trace = n_iter
         if not (ok and gmm_kernels.chol_factors(covs, pc, logdet)):
             logger.debug("float32 EM for K=%d lost positive definiteness; running it in float64", k)
             weights[:], means[:], covs[:] = start
             single = False
     if not single:
         n_iter, converged, ok = gmm_kernels.em(p.xs, weights, means, covs, tol, max_iter, reg_covar, trace)
+        n_trace = n_iter
         if not ok:
             raise GmmError(f"EM for K={k} met a covariance that is not positive definite; increase "
                            f"reg_covar (now {reg_covar:g}) or use fewer components")
@@ -422,7 +439,7 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
     total = gmm_kernels.log_likelihood(p.xs, weights, means, pc, logdet)
     bic = -2.0 * total + n_parameters(k) * math.log(p.n)
     return GaussianMixtureModel.of(weights, means + p.origin, covs, bic=bic, converged=bool(converged),
-                                   n_iter=int(n_iter), loglik_trace=trace[:n_iter].copy(), n_points=p.n)
+                                   n_iter=int(n_iter), loglik_trace=trace[:n_trace].copy(), n_points=p.n)
 
 
 def fit_gmm_sweep(

@@ -11,7 +11,7 @@ from scipy.stats import multivariate_normal
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from terrain_mapping.core import gmm_kernels
+from terrain_mapping.core import gmm, gmm_kernels
 from terrain_mapping.core.gmm import (
     GaussianMixtureModel,
     GmmError,
@@ -195,7 +195,10 @@ def test_kmeans_separates_well_separated_blobs() -> None:
         np.testing.assert_allclose(centres[c], pts[labels == c].mean(axis=0))
 
 
-def test_float32_iterations_reach_the_float64_fit_at_the_papers_tol() -> None:
+def test_float32_iterations_reach_the_float64_fit_at_the_papers_tol(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The precision of the plain iteration: SQUAREM's extrapolations take another path to the optimum
+    # (test_gmm_squarem.py compares its BIC with plain EM's).
+    monkeypatch.setattr(gmm, "SQUAREM", False)
     pts = terrain(10, n=3000)
     for k in (2, 5):
         single, double = fit_gmm(pts, k), fit_gmm(pts, k, precision="float64")

@@ -20,7 +20,7 @@ def test_warm_up_compiles_every_kernel_the_gmm_module_calls() -> None:
     warmup.warm_up()
     assert all(kernel.signatures for kernel in warmup.ENTRY_KERNELS)
     called = {kernel.py_func.__qualname__ for kernel in warmup.ENTRY_KERNELS}
-    assert {"em", "em_f32", "score", "log_likelihood", "lloyd"} <= called
+    assert {"em", "em_f32", "em_f32_squarem", "score", "log_likelihood", "lloyd"} <= called
 
 
 def test_scans_after_the_warm_up_need_no_new_kernel_signature() -> None:
@@ -46,5 +46,5 @@ def test_building_a_gmm_mapper_runs_the_warm_up_and_an_averaging_one_does_not() 
 def test_the_warmup_command_fills_the_cache_and_says_where_it_is(capsys) -> None:
     assert warmup.main([]) == 0
     cache = warmup.cache_directory()
-    assert cache is not None and any(cache.glob("gmm_kernels.em_f32-*.nbi"))
+    assert cache is not None and any(cache.glob("gmm_kernels.em_f32_squarem-*.nbi"))
     assert f"numba cache: {cache}" in capsys.readouterr().out
