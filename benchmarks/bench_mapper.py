@@ -1,7 +1,8 @@
 """Mapper benchmarks in one run: per-scan time at 1k/5k/20k window points, the cost of one EM iteration,
 and the K sweep vs scikit-learn.
 
-Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_mapper.py [--scans 60] [--repeats 5]``.
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_mapper.py [--scans 60] [--repeats 5] [--plain-em]``
+(``--plain-em``: the float32 iterations without SQUAREM, to compare).
 Threads are pinned to one before numpy is imported (the targets are for one core).
 
 Terrain-like points: a smooth random surface (a sum of random sinusoids, ~100 m relief) on a 10 km x
@@ -23,7 +24,7 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from terrain_mapping.core import gmm_kernels  # noqa: E402
+from terrain_mapping.core import gmm, gmm_kernels  # noqa: E402
 from terrain_mapping.core.gmm import _Points, fit_gmm, fit_gmm_bic  # noqa: E402
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
 from terrain_mapping.domain.radar_scan import POINT_FIELDS  # noqa: E402
@@ -143,7 +144,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scans", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--plain-em", action="store_true",
+                    help="plain float32 EM iterations instead of SQUAREM's (gmm.SQUAREM = False)")
     args = ap.parse_args()
+    gmm.SQUAREM = not args.plain_em
     fit_gmm_bic(np.random.default_rng(0).normal(size=(100, 3)))  # compile / load the numba cache
     print("Per-scan mapper time (method gmm, rule replace, nested on), after the window is full:")
     for n in (1000, 5000, 20000):

@@ -1,7 +1,8 @@
 """Start strategies of the cold K sweep (K = 2..5): speed vs scikit-learn and BIC vs scikit-learn's best.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/eval_gmm_starts.py [--cases 48] [--timing-seeds 5]
-[--only NAME ...] [--lead-check] [--precision]``.
+[--only NAME ...] [--lead-check] [--precision] [--plain-em]`` (``--plain-em``: the float32 iterations
+without SQUAREM, to compare).
 Threads are pinned to one before numpy is imported. Points: bench_mapper.py's radar scan of its random
 surface (seed s, scan index s % 80). Quality: BIC of the sweep's best vs the best of scikit-learn's
 ``GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1, random_state 0)`` sweep, in % (negative = ours
@@ -38,7 +39,7 @@ sys.path[:0] = [str(_HERE), str(_HERE.parent / "test" / "core")]
 from bench_mapper import Surface, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
-from terrain_mapping.core import gmm_kernels  # noqa: E402
+from terrain_mapping.core import gmm, gmm_kernels  # noqa: E402
 from terrain_mapping.core.gmm import GmmError, _Points, _split_component, fit_gmm, fit_gmm_bic  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
@@ -285,7 +286,10 @@ def main() -> None:
     ap.add_argument("--lead-check", action="store_true", help="only the early-lead analysis")
     ap.add_argument("--precision", action="store_true",
                     help="only float32 vs float64 EM iterations of the default sweep")
+    ap.add_argument("--plain-em", action="store_true",
+                    help="plain float32 EM iterations instead of SQUAREM's (gmm.SQUAREM = False)")
     args = ap.parse_args()
+    gmm.SQUAREM = not args.plain_em
     if args.lead_check:
         lead_check(args.cases)
         return
