@@ -4,12 +4,13 @@ Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_window_scaling.py [--scans
 [--sizes 1000 2000 ...] [--png out/window_scaling.png]``. Threads are pinned to one before numpy is
 imported.
 
-The mapper (method gmm, rule replace, nested on, warm starts with a cold sweep every 12 scans: the
-defaults) runs on bench_mapper.py's terrain-like radar scans, sized so the 12-scan window holds about the
-given number of points (``max_window_points`` raised to it). Per size it prints the per-scan time
-(``ScanStats.processing_ms``) once the window is full: median, mean, p99 and max over ``--scans`` scans,
-and the mean per 1,000 window points. A least-squares line through the means gives the slope (ms per
-1,000 window points), the intercept and R²; the plot shows median, mean and p99 with that line.
+The mapper (method gmm, rule replace, nested on, warm starts with each K cold once every 12 scans, in
+turn from 1,000 window points: the defaults) runs on bench_mapper.py's terrain-like radar scans, sized
+so the 12-scan window holds about the given number of points (``max_window_points`` raised to it). Per
+size it prints the per-scan time (``ScanStats.processing_ms``) once the window is full: median, mean,
+p99 and max over ``--scans`` scans, and the mean per 1,000 window points. A least-squares line through
+the means gives the slope (ms per 1,000 window points), the intercept and R²; the plot shows median,
+mean and p99 with that line.
 """
 
 from __future__ import annotations
