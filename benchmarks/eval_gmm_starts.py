@@ -197,7 +197,9 @@ STRATEGIES = {
 def lead_check(cases: int) -> None:
     """Is an early lead predictive? Both starts of the current sweep run to convergence; for a rule
     'after m iterations drop the start trailing by more than g nats/point', count wrong drops (the
-    dropped start ends > 0.005 % BIC better) and the EM iterations the rule would save."""
+    dropped start ends > 0.005 % BIC better) and the EM iterations the rule would save. Plain EM: its
+    trace entry i is the state after i + 1 iterations, which a SQUAREM trace's is not."""
+    gmm.SQUAREM = False
     runs = []
     for n in (1000, 5000):
         for case in range(cases):

@@ -1034,9 +1034,10 @@ def em_f32_squarem(xs, weights, means, covs, tol, max_iter, reg, trace, jumps): 
         Whether ``tol`` was met.
     ok : bool
         False if a covariance of a plain EM step failed the Cholesky factorisation (the parameters are
-        then the last M-step's, as for :func:`em_f32`). An extrapolated point that fails it is rejected.
+        then the last M-step's, as for :func:`em_f32`). An extrapolation is rejected if it, or its EM
+        step, fails it, or if that step leaves a component less than one point's weight.
     """
-    kk = weights.shape[0]
+    n, kk = xs.shape[1], weights.shape[0]
     scratch = _f32_scratch(kk)
     nv = 10 * kk
     v0, v1, v2 = np.empty(nv), np.empty(nv), np.empty(nv)
@@ -1102,8 +1103,12 @@ def em_f32_squarem(xs, weights, means, covs, tol, max_iter, reg, trace, jumps): 
             llp, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
             if ok:
                 n_iter += 1
-                # Not "llp < ll1": a NaN log-likelihood is rejected too.
-                accepted = llp >= ll1 and _all_finite(weights, means, covs)
+                # Not "llp < ll1": a NaN log-likelihood is rejected too. F(theta') must also be a
+                # mixture the next step can take: positive definite (else the fit would end not ok and
+                # run again in float64), and no component left with less than one point's weight, whose
+                # float32 moments would be noise (a log-weight jump can shrink a weight to 1e-19).
+                accepted = (llp >= ll1 and _all_finite(weights, means, covs)
+                            and np.min(weights) * n >= 1.0 and _squarem_to_vec(weights, means, covs, v0))
         if accepted:
             # F(theta') is in place; its evaluation and theta' are one EM step apart.
             trace[n_trace], jumps[n_trace] = llp, True

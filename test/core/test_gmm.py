@@ -111,7 +111,9 @@ def test_em_log_likelihood_never_decreases(points: np.ndarray) -> None:
         assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:]))
 
 
-def test_em_stops_when_the_mean_log_likelihood_change_is_below_tol() -> None:
+def test_em_stops_when_the_mean_log_likelihood_change_is_below_tol(monkeypatch: pytest.MonkeyPatch) -> None:
+    # plain EM: every pair of the trace is one step apart (SQUAREM's pairs: test_gmm_squarem.py)
+    monkeypatch.setattr(gmm, "SQUAREM", False)
     model = fit_gmm(terrain(5), 3, tol=1e-3)
     assert model.converged
     d = np.abs(np.diff(model.loglik_trace))

@@ -138,3 +138,17 @@ def test_a_plain_step_that_loses_positive_definiteness_is_reported_like_em_f32()
     p, theta = start(pts, 3)
     n_iter, _, converged, ok, _, _, _ = run(p, theta)
     assert not ok and not converged and n_iter < 100  # fit_gmm then runs the fit in float64
+
+
+def test_an_accepted_extrapolation_never_ends_the_fit_in_a_float64_rerun() -> None:
+    # A jump whose EM step is not positive definite, or leaves a component under one point's weight,
+    # is rejected: kept, the fit would end not ok and run again in float64 from its start.
+    after_jump, failed, plain_failed = 0, 0, 0
+    for seed in range(25):
+        p, theta = start(two_level(seed, n=3000), 5)
+        _, _, _, ok, _, jumps, _ = run(p, theta)
+        after_jump += int(not ok and jumps[-1])
+        failed += int(not ok)
+        w, m, c = (a.copy() for a in theta)
+        plain_failed += int(not gmm_kernels.em_f32(p.xs32, w, m, c, TOL, 100, 1e-6, np.empty(100))[2])
+    assert after_jump == 0 and failed <= plain_failed + 1
