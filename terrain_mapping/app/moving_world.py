@@ -141,6 +141,14 @@ def _lattice_origin(grid: PostGrid) -> tuple[int, int]:
     return -round(grid.north_deg * 3600.0), round(grid.west_deg * 3600.0)
 
 
+def _window_offset(old: PostGrid, new: PostGrid) -> tuple[int, int]:
+    """:meth:`PostGrid.offset_to` of two windows of the 1″ lattice (always defined for them)."""
+    offset = old.offset_to(new)
+    if offset is None:
+        raise ValueError(f"{new} is not a window of the post lattice of {old}")
+    return offset
+
+
 def window_grid(lat: float, lon: float, half_m: float) -> PostGrid:
     """The square of 1″ posts of half-width ``half_m`` (at least) centred on the post nearest (lat, lon)."""
     ci, cj = round(lat * 3600.0), round(lon * 3600.0)
@@ -292,8 +300,7 @@ class MapWindow:
 
     def departing(self, grid: PostGrid) -> list[Block]:
         """The blocks of the current window that ``grid`` does not hold."""
-        (oi, oj), (ni, nj) = _lattice_origin(self.grid), _lattice_origin(grid)
-        dr, dc = ni - oi, nj - oj
+        dr, dc = _window_offset(self.grid, grid)
         return _outside((0, self.grid.rows, 0, self.grid.cols), (dr, dr + grid.rows, dc, dc + grid.cols))
 
     def move_to(self, grid: PostGrid) -> int:
@@ -301,10 +308,10 @@ class MapWindow:
         (else the source) of what it enters, carry the mapper's points and models. Returns the posts
         written back."""
         written = self.write_back(self.departing(grid))
-        (oi, oj), (ni, nj) = _lattice_origin(self.grid), _lattice_origin(grid)
+        offset = _window_offset(self.grid, grid)
         old_frame = self.grid.frame
         self.grid, self.preload = grid, self.cache.heights_at_posts(grid)
-        self.mapper.move(offset=(ni - oi, nj - oj), layers=self.stored_layers(grid), preload=self.preload,
+        self.mapper.move(offset=offset, layers=self.stored_layers(grid), preload=self.preload,
                          cell_lookup=grid.cells_of_xy, fractional_lookup=grid.fractional_cells_of_xy,
                          carry=_carry(old_frame, grid.frame))
         return written

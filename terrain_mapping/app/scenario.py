@@ -40,7 +40,8 @@ from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import parse_start_time
 from terrain_mapping.ros.topics import ROOT_NAMESPACE, check_namespace
 
-__all__ = ["Scenario", "load_scenario", "refuse_unknown_keys", "scenario_from_mapping", "DEFAULT_CONFIG_DIR"]
+__all__ = ["Scenario", "check_document", "load_scenario", "refuse_unknown_keys", "scenario_from_mapping",
+           "seed_and_scans", "DEFAULT_CONFIG_DIR"]
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 _KEYS = {
@@ -157,20 +158,33 @@ def refuse_unknown_keys(data: Mapping[str, Any], known: Collection[str], *, wher
                             f"{', '.join(sorted(known))}")
 
 
-def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
-    """Validate a scenario given as a mapping (a parsed YAML document)."""
+def check_document(data: object, known: Collection[str], required: Collection[str], *, kind: str,
+                   where: str) -> None:
+    """Refuse, with a :class:`ScenarioError`, a ``kind`` document (scenario, sortie) that is not a mapping,
+    has keys not ``known`` or lacks a ``required`` section."""
     if not isinstance(data, Mapping):
-        raise ScenarioError(f"{where}: a scenario is a YAML mapping, got {type(data).__name__}")
-    refuse_unknown_keys(data, _KEYS, where=where)
-    for required in ("terrain", "flight"):
-        if required not in data:
-            raise ScenarioError(f"{where}: the {required!r} section is missing")
-    seed = data.get("seed", 0)
-    scans = data.get("scans", 100)
+        raise ScenarioError(f"{where}: a {kind} is a YAML mapping, got {type(data).__name__}")
+    refuse_unknown_keys(data, known, where=where)
+    for section in required:
+        if section not in data:
+            raise ScenarioError(f"{where}: the {section!r} section is missing")
+
+
+def seed_and_scans(data: Mapping[str, Any], *, default_scans: int, max_scans: int, where: str
+                   ) -> tuple[int, int]:
+    """A document's ``seed`` (a whole number >= 0, default 0) and ``scans`` (in [1, ``max_scans``])."""
+    seed, scans = data.get("seed", 0), data.get("scans", default_scans)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f"{where}: seed = {seed!r} must be a whole number >= 0")
-    if isinstance(scans, bool) or not isinstance(scans, int) or not 1 <= scans <= 1_000_000:
-        raise ScenarioError(f"{where}: scans = {scans!r} must be a whole number in [1, 1000000]")
+    if isinstance(scans, bool) or not isinstance(scans, int) or not 1 <= scans <= max_scans:
+        raise ScenarioError(f"{where}: scans = {scans!r} must be a whole number in [1, {max_scans}]")
+    return seed, scans
+
+
+def scenario_from_mapping(data: Mapping[str, Any], *, where: str = "scenario") -> Scenario:
+    """Validate a scenario given as a mapping (a parsed YAML document)."""
+    check_document(data, _KEYS, ("terrain", "flight"), kind="scenario", where=where)
+    seed, scans = seed_and_scans(data, default_scans=100, max_scans=1_000_000, where=where)
     mode = data.get("mode", "lockstep")
     if mode not in RUN_MODES:
         raise ScenarioError(f"{where}: mode = {mode!r}; use {' or '.join(RUN_MODES)}")

@@ -55,7 +55,7 @@ from terrain_mapping.app.moving_world import (
     window_grid,
     window_half_m,
 )
-from terrain_mapping.app.scenario import Scenario, refuse_unknown_keys
+from terrain_mapping.app.scenario import Scenario, check_document, refuse_unknown_keys, seed_and_scans
 from terrain_mapping.core.mapper import MapperConfig
 from terrain_mapping.domain.config import from_mapping, read_scenario_file
 from terrain_mapping.domain.errors import ConfigError, DemError, ScenarioError
@@ -98,12 +98,7 @@ def _section(data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
 
 def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> Sortie:
     """Validate a sortie given as a mapping (a parsed YAML document); errors name the key."""
-    if not isinstance(data, Mapping):
-        raise ScenarioError(f"{where}: a sortie is a YAML mapping, got {type(data).__name__}")
-    refuse_unknown_keys(data, _KEYS, where=where)
-    for required in ("terrain", "route"):
-        if required not in data:
-            raise ScenarioError(f"{where}: the {required!r} section is missing")
+    check_document(data, _KEYS, ("terrain", "route"), kind="sortie", where=where)
     terrain = _section(data, "terrain", where)
     refuse_unknown_keys(terrain, _TERRAIN_KEYS, where=f"{where}: terrain")
     raw = terrain.get("source")
@@ -115,11 +110,7 @@ def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> So
     else:
         raise ScenarioError(f"{where}: terrain.source = {raw!r} must be a DTED or GeoTIFF directory, "
                             "a list of GeoTIFFs or a .vrt")
-    seed, scans = data.get("seed", 0), data.get("scans", 14_400)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError(f"{where}: seed = {seed!r} must be a whole number >= 0")
-    if isinstance(scans, bool) or not isinstance(scans, int) or not 1 <= scans <= 10_000_000:
-        raise ScenarioError(f"{where}: scans = {scans!r} must be a whole number in [1, 10000000]")
+    seed, scans = seed_and_scans(data, default_scans=14_400, max_scans=10_000_000, where=where)
     radar, mapper = _section(data, "radar", where), _section(data, "mapper", where)
     radar.setdefault("seed", seed)
     mapper.setdefault("seed", seed)

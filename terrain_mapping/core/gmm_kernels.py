@@ -85,6 +85,32 @@ LN2_HI = 0.6931471803691238  # ln 2 in two parts (Cody-Waite): LN2_HI has 21 tra
 LN2_LO = 1.9082149292705877e-10  # n * LN2_HI is exact for the |n| <= 1010 of exp_block()
 
 
+@njit(inline="always")
+def cholesky3(covs, k):  # pragma: no cover - compiled
+    """The Cholesky factor ``L`` of the 3x3 covariance ``covs[k]`` (only its lower triangle is read).
+
+    Returns
+    -------
+    ok, l00, l10, l20, l11, l21, l22 : bool, float...
+        ``ok`` False as soon as a pivot is not positive (NaN included); the factors are then zeros.
+    """
+    a = covs[k, 0, 0]
+    if not a > 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    l00 = math.sqrt(a)
+    l10 = covs[k, 1, 0] / l00
+    l20 = covs[k, 2, 0] / l00
+    b = covs[k, 1, 1] - l10 * l10
+    if not b > 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    l11 = math.sqrt(b)
+    l21 = (covs[k, 2, 1] - l20 * l10) / l11
+    c = covs[k, 2, 2] - l20 * l20 - l21 * l21
+    if not c > 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return True, l00, l10, l20, l11, l21, math.sqrt(c)
+
+
 @njit(cache=True)
 def chol_factors(covs, pc, logdet):  # pragma: no cover - compiled
     """Inverse Cholesky factors of 3x3 covariances (hand-written factorisation).
@@ -104,21 +130,9 @@ def chol_factors(covs, pc, logdet):  # pragma: no cover - compiled
         False as soon as a pivot is not positive (NaN included); ``pc``/``logdet`` are then partial.
     """
     for k in range(covs.shape[0]):
-        a = covs[k, 0, 0]
-        if not a > 0.0:
+        ok, l00, l10, l20, l11, l21, l22 = cholesky3(covs, k)
+        if not ok:
             return False
-        l00 = math.sqrt(a)
-        l10 = covs[k, 1, 0] / l00
-        l20 = covs[k, 2, 0] / l00
-        b = covs[k, 1, 1] - l10 * l10
-        if not b > 0.0:
-            return False
-        l11 = math.sqrt(b)
-        l21 = (covs[k, 2, 1] - l20 * l10) / l11
-        c = covs[k, 2, 2] - l20 * l20 - l21 * l21
-        if not c > 0.0:
-            return False
-        l22 = math.sqrt(c)
         m00, m11, m22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
         m10 = -l10 * m00 * m11
         m21 = -l21 * m11 * m22
@@ -911,21 +925,9 @@ def _squarem_to_vec(weights, means, covs, v):  # pragma: no cover - compiled
     """
     kk = weights.shape[0]
     for k in range(kk):
-        a = covs[k, 0, 0]
-        if not a > 0.0:
+        ok, l00, l10, l20, l11, l21, l22 = cholesky3(covs, k)
+        if not ok:
             return False
-        l00 = math.sqrt(a)
-        l10 = covs[k, 1, 0] / l00
-        l20 = covs[k, 2, 0] / l00
-        b = covs[k, 1, 1] - l10 * l10
-        if not b > 0.0:
-            return False
-        l11 = math.sqrt(b)
-        l21 = (covs[k, 2, 1] - l20 * l10) / l11
-        c = covs[k, 2, 2] - l20 * l20 - l21 * l21
-        if not c > 0.0:
-            return False
-        l22 = math.sqrt(c)
         v[k] = math.log(weights[k])
         for a3 in range(3):
             v[kk + 3 * k + a3] = means[k, a3]
