@@ -1,7 +1,8 @@
 """Build the simulated world of a scenario from its YAML ``terrain:`` and ``flight:`` sections (DESIGN §9).
 
-The preloaded map is the source alone, resampled onto 1″ posts; the truth is the source plus the
-scenario's changes, in the post grid's map frame; the flight flies over it. Bad sections raise
+The preloaded map is the source alone, resampled onto 1″ posts (plus ``terrain.preload_error``, a
+correlated error field, when given); the truth is the source plus the scenario's changes, in the post
+grid's map frame; the flight flies over it. Bad sections raise
 :class:`~terrain_mapping.domain.errors.ScenarioError` naming the key, the value and what is allowed.
 """
 
@@ -22,7 +23,8 @@ from radar_sim.truth import Block, Mound, TerrainChange, TruthSurface
 from terrain_mapping.domain.config import from_mapping, read_scenario_file
 from terrain_mapping.domain.dem import DemRaster
 from terrain_mapping.domain.errors import ConfigError, DemError, ScenarioError
-from terrain_mapping.domain.post_grid import MAX_POSTS, PostGrid, resample_to_posts
+from terrain_mapping.domain.post_grid import MAX_POSTS, PostGrid
+from terrain_mapping.domain.preload_error import PreloadError, preload_posts
 from terrain_mapping.domain.terrain_sources import load_terrain
 
 __all__ = [
@@ -32,12 +34,16 @@ __all__ = [
     "load_scenario_terrain",
     "parse_changes",
     "parse_flight",
+    "parse_preload_error",
 ]
 
 logger = logging.getLogger(__name__)
 
 _CHANGE_TYPES: dict[str, type] = {"mound": Mound, "block": Block}
-_TERRAIN_KEYS = {"source", "seed", "changes", "spacing_arcsec", "truth_spacing_m", "max_posts"}
+_TERRAIN_KEYS = {
+    "source", "seed", "changes", "spacing_arcsec", "truth_spacing_m", "max_posts", "preload_error"
+}
+_PRELOAD_ERROR_KEYS = ("sigma_m", "correlation_m", "seed")
 #: The smallest map a scan can use: its nearest useful points fall ~1.5 km ahead of the aircraft.
 MIN_EXTENT_M = 1000.0
 
@@ -59,10 +65,12 @@ class ScenarioTerrain:
     ----------
     dem : the source DEM.
     grid : PostGrid of the preloaded map (its ``frame`` is the ``map`` frame of everything here).
-    preload : ndarray of float32, shape (grid.rows, grid.cols), metres; the source on the posts.
-    truth : TruthSurface (source + changes).
+    preload : ndarray of float32, shape (grid.rows, grid.cols), metres; the source on the posts (plus
+        ``preload_error``'s field).
+    truth : TruthSurface (source + changes; never the preload error).
     flight : Flight, or None when no ``flight:`` section was given.
     changes : the parsed changes.
+    preload_error : the parsed ``terrain.preload_error``, or None (absent, or sigma_m 0).
     """
 
     dem: DemRaster
@@ -71,6 +79,48 @@ class ScenarioTerrain:
     truth: TruthSurface
     flight: Flight | None
     changes: tuple[TerrainChange, ...]
+    preload_error: PreloadError | None = None
+
+
+def parse_preload_error(value: Any) -> PreloadError | None:
+    """``terrain.preload_error`` (``{sigma_m, correlation_m, seed}``) → a PreloadError, or None when off.
+
+    ``sigma_m`` (metres, >= 0; 0 = off) is required; ``correlation_m`` (metres, > 0) too unless
+    sigma_m is 0; ``seed`` (a whole number >= 0) defaults to 0, so the error is a property of the map,
+    the same whatever the run's ``seed``. Absent (or null) is off: the preload is the source alone, bit
+    for bit. See :func:`~terrain_mapping.domain.preload_error.correlated_error_field` for the field.
+
+    Raises
+    ------
+    ScenarioError
+        Not a mapping, an unknown key, a missing key or a value out of its range, naming the key (e.g.
+        ``terrain.preload_error.sigma_m``).
+    """
+    where = "terrain.preload_error"
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise ScenarioError(f"{where} must be a mapping {{sigma_m: <m>, correlation_m: <m>, seed: <n>}}; "
+                            f"got {value!r}")
+    unknown = sorted(set(value) - set(_PRELOAD_ERROR_KEYS), key=str)
+    if unknown:
+        raise ScenarioError(f"unknown key(s) {', '.join(map(str, unknown))} in {where}; known keys: "
+                            f"{', '.join(_PRELOAD_ERROR_KEYS)}")
+    if "sigma_m" not in value:
+        raise ScenarioError(f"{where}.sigma_m is missing: the error's standard deviation, metres (0 = off)")
+    sigma = value["sigma_m"]
+    number = not isinstance(sigma, bool) and isinstance(sigma, (int, float))
+    if not number or not math.isfinite(sigma) or sigma < 0:
+        raise ScenarioError(f"{where}.sigma_m = {sigma!r} must be a number >= 0 (metres; 0 = off)")
+    if "correlation_m" not in value and sigma > 0:
+        raise ScenarioError(f"{where}.correlation_m is missing: the error's correlation length, metres")
+    correlation = _positive(value, "correlation_m", default=1.0, where=where)  # checked even when off
+    seed = value.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"{where}.seed = {seed!r} must be a whole number >= 0")
+    if sigma == 0:
+        return None  # off: no field at all, so the preload is not even touched by a + 0.0
+    return PreloadError(sigma_m=float(sigma), correlation_m=correlation, seed=seed)
 
 
 def parse_changes(changes: Any) -> tuple[TerrainChange, ...]:
@@ -126,8 +176,9 @@ def build_scenario_terrain(
     """The preload map, truth and flight of a scenario's ``terrain:`` and ``flight:`` sections.
 
     ``terrain`` keys: ``source`` (required), ``seed`` (synthetic only, default 0), ``changes``; and, beside
-    the fixed keys, ``spacing_arcsec`` (post spacing of the map, default 1) and ``truth_spacing_m`` (truth
-    raster, default 10).
+    the fixed keys, ``spacing_arcsec`` (post spacing of the map, default 1), ``truth_spacing_m`` (truth
+    raster, default 10), ``max_posts`` and ``preload_error`` (:func:`parse_preload_error`: an error
+    field added to the preload only).
 
     Raises
     ------
@@ -156,10 +207,12 @@ def build_scenario_terrain(
     if isinstance(max_posts, bool) or not isinstance(max_posts, int) or max_posts < 1:
         raise ScenarioError(f"terrain.max_posts = {max_posts!r} must be a whole number >= 1")
     changes = parse_changes(terrain.get("changes"))
+    preload_error = parse_preload_error(terrain.get("preload_error"))
     flight_cfg = parse_flight(flight) if flight is not None else None
     try:
         dem = load_terrain(terrain["source"], seed=seed)
-        grid, preload = resample_to_posts(dem, spacing_arcsec=spacing, max_posts=max_posts)
+        # The mapper node builds its preload with the same call from its map.* parameters.
+        grid, preload = preload_posts(dem, spacing_arcsec=spacing, max_posts=max_posts, error=preload_error)
     except DemError as exc:
         raise ScenarioError(f"terrain.source = {terrain['source']!r}: {exc}") from exc
     _check_extent(grid, terrain["source"])
@@ -178,9 +231,12 @@ def build_scenario_terrain(
                 f"({ground:.0f} m); raise flight.altitude_m or give agl_m"
             )
     logger.info(
-        "scenario terrain %s: %d x %d posts, %d change(s)", dem.source, grid.rows, grid.cols, len(changes)
+        "scenario terrain %s: %d x %d posts, %d change(s)%s", dem.source, grid.rows, grid.cols, len(changes),
+        "" if preload_error is None else
+        f", preload error σ {preload_error.sigma_m:g} m over {preload_error.correlation_m:g} m",
     )
-    return ScenarioTerrain(dem=dem, grid=grid, preload=preload, truth=truth, flight=fl, changes=changes)
+    return ScenarioTerrain(dem=dem, grid=grid, preload=preload, truth=truth, flight=fl, changes=changes,
+                           preload_error=preload_error)
 
 
 def _check_extent(grid: PostGrid, source: str) -> None:

@@ -71,6 +71,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from radar_sim.node import RadarSimNode, SimConfig
 from radar_sim.radar import ScanModel
+from radar_sim.scenario_terrain import parse_preload_error
 from scan_controller.node import ScanControllerNode
 from terrain_mapping.app.closed_loop import World, build_world
 from terrain_mapping.app.recorder import BagRecorder
@@ -737,6 +738,9 @@ def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Pa
                     terrain_seed=int(scenario.terrain.get("seed", 0)),
                     spacing_arcsec=float(scenario.terrain.get("spacing_arcsec", 1.0)),
                     scan_queue_depth=SCAN_QUEUE_DEPTH[scenario.mode],
+                    **MapNodeConfig.preload_error_params(
+                        parse_preload_error(scenario.terrain.get("preload_error"))
+                    ),
                 ),
             ),
             **prefixed("mapper.", scenario.mapper),

@@ -100,6 +100,13 @@ def sortie_from_mapping(data: Mapping[str, Any], *, where: str = "sortie") -> So
     """Validate a sortie given as a mapping (a parsed YAML document); errors name the key."""
     check_document(data, _KEYS, ("terrain", "route"), kind="sortie", where=where)
     terrain = _section(data, "terrain", where)
+    if "preload_error" in terrain:
+        # The moving map's window comes from the tiles as they are: an error field there would have to be
+        # a function of the absolute post lattice (tile by tile, seamless across tile edges and windows),
+        # which the scenario's field, made for one map, is not. Said plainly rather than as an unknown key.
+        raise ScenarioError(f"{where}: terrain.preload_error is not supported for sorties yet (the moving "
+                            "map preloads the tiles as they are); remove it, or fly a scenario over one map "
+                            "with `terrain-mapping run`")
     refuse_unknown_keys(terrain, _TERRAIN_KEYS, where=f"{where}: terrain")
     raw = terrain.get("source")
     source: str | tuple[str, ...]

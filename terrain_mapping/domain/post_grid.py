@@ -91,6 +91,22 @@ class PostGrid:
         """(rows, cols)."""
         return (int(self.rows), int(self.cols))
 
+    @property
+    def spacing_m(self) -> tuple[float, float]:
+        """(dy, dx): the post spacing along rows (north-south) and columns (east-west) in map-frame metres,
+        at the map's origin.
+
+        From the derivative of :meth:`fractional_cells_of_xy` there, as the mapper's post projection
+        reads it: the local azimuthal-equidistant frame keeps it within 1e-3 over a map of 30 km (dx
+        itself varies as cos(latitude) across the map's rows: 0.3 % over 30 km at 36° N).
+        """
+        rf, cf = (np.asarray(a, dtype=np.float64)
+                  for a in self.fractional_cells_of_xy(np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])))
+        # d(row)/d(x, y) and d(col)/d(x, y) per metre; a post is the inverse of their length.
+        per_m_row = math.hypot(rf[1] - rf[0], rf[2] - rf[0])
+        per_m_col = math.hypot(cf[1] - cf[0], cf[2] - cf[0])
+        return (1.0 / per_m_row, 1.0 / per_m_col)
+
     def offset_to(self, other: PostGrid) -> tuple[int, int] | None:
         """``(dr, dc)`` such that post ``(r, c)`` of ``other`` is post ``(r + dr, c + dc)`` of this grid, or
         None if the two are not windows of one post lattice (other spacing, or origins apart by a
