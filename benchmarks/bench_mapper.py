@@ -56,6 +56,11 @@ def lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return rows, np.clip(cols, 0, SHAPE[1] - 1).astype(np.int64), inside
 
 
+def fractional_lookup(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fractional (row, col) of map points, post (r, c) at exactly (r, c) (``fuse`` needs it)."""
+    return (WIDTH / 2 - y) / CELL - 0.5, x / CELL - 0.5
+
+
 def radar_scan(surf: Surface, k: int, n: int, rng: np.random.Generator) -> np.ndarray:
     pts = np.zeros(n, dtype=[(f, np.float32) for f in POINT_FIELDS])
     r = rng.uniform(1500.0, 5000.0, n)
@@ -68,7 +73,7 @@ def radar_scan(surf: Surface, k: int, n: int, rng: np.random.Generator) -> np.nd
     return pts
 
 
-def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0
+def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0, rule: str = "replace"
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Per-scan ms and the global model's BIC, once the window is full.
 
@@ -80,8 +85,9 @@ def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0
     r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
     pre = surf(((c + 0.5) * CELL).ravel(), (WIDTH / 2 - (r + 0.5) * CELL).ravel()).reshape(SHAPE)
     cfg = MapperConfig(warm_start=schedule != "cold", max_window_points=max(20000, window_points),
-                       cold_start_stagger_points=0 if schedule == "staggered" else 10**9)
-    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg)
+                       cold_start_stagger_points=0 if schedule == "staggered" else 10**9, update_rule=rule)
+    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg,
+                           fractional_lookup=fractional_lookup if rule == "fuse" else None)
     rng = np.random.default_rng(seed)
     per_scan = round(window_points / cfg.window_scans / (14.0 / 17.0))  # ~14/17 pass the σ_v filter
     times, bics = [], []
@@ -92,7 +98,7 @@ def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0
             bics.append(res.stats.bic_global)
     w = res.stats.points_window
     t = np.array(times)
-    print(f"  window ~{w:6d} pts  {schedule:9}  p50 {np.percentile(t, 50):7.2f} ms  "
+    print(f"  window ~{w:6d} pts  {schedule:9}  {rule:7}  p50 {np.percentile(t, 50):7.2f} ms  "
           f"p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms  (K last {res.stats.k_final})")
     return t, np.array(bics)
 
@@ -107,6 +113,15 @@ def schedules(window_points: int, scans: int) -> None:
         p99_ratio = np.percentile(t, 99) / np.percentile(runs["cold"][0], 99)
         print(f"    {name:9} vs cold every scan: p99 {p99_ratio:4.2f}x, BIC median {np.median(rel):+.4f} %, "
               f"worst {rel.max():+.4f} % (negative = lower than cold)")
+
+
+def rule_cost(window_points: int, scans: int) -> None:
+    """The default schedule with the paper's ``replace`` and with ``fuse`` (cell rule + change regions) on
+    the same scans: what the ``fuse`` rule costs per scan."""
+    t_rep, _ = mapper_times(window_points, scans, "staggered", rule="replace")
+    t_fuse, _ = mapper_times(window_points, scans, "staggered", rule="fuse")
+    print(f"    fuse vs replace: p50 +{np.percentile(t_fuse, 50) - np.percentile(t_rep, 50):.2f} ms, "
+          f"p99 {np.percentile(t_fuse, 99) / np.percentile(t_rep, 99):4.2f}x")
 
 
 def em_iteration_us(n: int, k: int, repeats: int) -> None:
@@ -173,6 +188,9 @@ def main() -> None:
           "three cold-start schedules:")
     for n in (1000, 5000, 20000):
         schedules(n, args.scans)
+    print("The fuse rule (cell-level fusion and change regions) against replace, default schedule:")
+    for n in (1000, 20000):
+        rule_cost(n, args.scans)
     print("One EM iteration (median of 10-iteration runs):")
     for n in (5000, 20000):
         em_iteration_us(n, 5, 5 * args.repeats)

@@ -36,7 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core.fuse import FuseEvidence
+from terrain_mapping.core.change_regions import ChangeRegions
+from terrain_mapping.core.fuse import FuseDecision, FuseEvidence
 from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = ["MapInputError", "MapUpdates", "ElevationMap"]
@@ -317,7 +318,8 @@ class ElevationMap:
 
     def apply_fuse(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
                    sigma: object, tau_gamma: float = 0.8, gate_k: float = 3.0,
-                   change_k: float = 4.0, min_reset_points: int = 2) -> MapUpdates:
+                   change_k: float = 4.0, min_reset_points: int = 2,
+                   regions: ChangeRegions | None = None) -> MapUpdates:
         """Our rule under its stated error model (:mod:`terrain_mapping.core.fuse`).
 
         Parameters
@@ -336,16 +338,45 @@ class ElevationMap:
             The small-change test's threshold in standard deviations of ``m₀ − b``.
         min_reset_points : int
             Points a reset needs (disagreeing ones from at least two scans for a large change).
+        regions : ChangeRegions, optional
+            The pooled change evidence, this scan's points already added
+            (:mod:`terrain_mapping.core.change_regions`): its regions are decided after the cell-level
+            rule, and where they hold they write the map instead of it.
         """
         lin, zz, gg, ss = self._fuse_inputs(rows, cols, (z, gamma, sigma), tau_gamma=tau_gamma)
-        if lin.size == 0:
+        if lin.size == 0 and regions is None:
             return MapUpdates.empty()
         if self._evidence is None:  # the fuse state is only allocated when the rule is used
             self._evidence = FuseEvidence(self.elevation.reshape(-1).copy(), self.variance.reshape(-1).copy())
         d = self._evidence.apply(scan_id, lin, z=zz, q=ss * ss / gg, gamma=gg, gate_k=gate_k,
                                  change_k=change_k, min_reset_points=min_reset_points)
-        self.variance.reshape(-1)[d.cells] = d.variance.astype(np.float32)
-        return self._write(scan_id, d.cells, new=d.value, gamma=d.gamma)
+        cells, value, variance, gam = d.cells, d.value, d.variance, d.gamma
+        if regions is not None:
+            cells, value, variance, gam = self._with_regions(regions, d)
+        self.variance.reshape(-1)[cells] = variance.astype(np.float32)
+        return self._write(scan_id, cells, new=value, gamma=gam)
+
+    def _with_regions(self, regions: ChangeRegions, d: FuseDecision) -> tuple[
+            NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The cells to write when change regions take over where the terrain changed.
+
+        Inside a region the region's estimate is written (its γ is NaN: pooled evidence has no single
+        point's γ), outside it the cell-level decision; a post that leaves a region gets the cell-level
+        estimate back (:meth:`FuseEvidence.estimate`).
+        """
+        assert self._evidence is not None
+        rc = regions.look()
+        outside = ~np.isfinite(regions.estimate.reshape(-1)[d.cells])
+        left = np.setdiff1d(rc.left, d.cells[outside])
+        left_value, left_var = self._evidence.estimate(left)
+        ok = np.isfinite(left_value)
+        cells = np.concatenate([d.cells[outside], left[ok], rc.cells])
+        value = np.concatenate([d.value[outside], left_value[ok], rc.value])
+        variance = np.concatenate([d.variance[outside], left_var[ok], rc.variance])
+        gamma = np.concatenate([d.gamma[outside], np.full(int(ok.sum()), np.nan),
+                                np.full(rc.cells.size, np.nan)])
+        order = np.argsort(cells, kind="stable")
+        return cells[order], value[order], variance[order], gamma[order]
 
     def apply_fuse_sigma_v(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
                            sigma_v: object, tau_gamma: float = 0.8, change_k: float = 3.0,

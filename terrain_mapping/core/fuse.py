@@ -158,6 +158,23 @@ class FuseEvidence:
         vb = np.where(seen, self.vb[np.where(seen, slot, 0)], self._preload_var[cells])
         return b, vb
 
+    def estimate(self, cells: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The cell-level estimate of cells (flat indices): the base fused with its agreeing evidence, and
+        its variance (the preload for cells never seen; NaN where neither has a value)."""
+        b, vb = self.base_of(cells)
+        slot = self._slot[cells].astype(np.int64)
+        seen = slot >= 0
+        at = np.where(seen, slot, 0)
+        w0 = np.where(seen, self.w0[at], 0.0)
+        s0 = np.where(seen, self.s0[at], 0.0)
+        have_b = np.isfinite(b)
+        info_b = np.where(have_b, 1.0 / np.where(have_b & (vb > 0), vb, 1.0), 0.0)
+        info = info_b + w0
+        ok = info > 0
+        safe = np.where(ok, info, 1.0)
+        value = np.where(ok, (np.where(have_b, b, 0.0) * info_b + s0) / safe, np.nan)
+        return value, np.where(ok, 1.0 / safe, np.nan)
+
     # -- one scan -------------------------------------------------------------------------------------
     def apply(self, scan_id: int, lin: NDArray[np.int64], *, z: NDArray[np.float64], q: NDArray[np.float64],
               gamma: NDArray[np.float64], gate_k: float, change_k: float,

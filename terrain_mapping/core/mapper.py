@@ -40,7 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrain_mapping.core.baselines import KMEANS_READINGS, KmeansReading, averaging_update, kmeans_update
-from terrain_mapping.core.elevation_map import ElevationMap, MapUpdates
+from terrain_mapping.core.change_regions import ChangeConfig, ChangeRegions
+from terrain_mapping.core.elevation_map import SIGMA_FLOOR_M, ElevationMap, MapUpdates
 from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
 from terrain_mapping.core.modes import (
     FUSE_ERROR_MODELS,
@@ -124,6 +125,27 @@ class MapperConfig:
     fuse_small_change_k: float = param(4.0, "fuse (stated): a cell resets when its agreeing mean departs "
                                        "from its base by more than this many standard deviations",
                                        low=0.0, low_exclusive=True, high=100.0, live=True)
+    fuse_change_regions: bool = param(True, "fuse (stated): pool the evidence against the preload over "
+                                      "neighbouring posts into change regions, estimated from all their "
+                                      "points (core/change_regions.py)")
+    fuse_change_kernel_posts: float = param(1.5, "fuse change regions: sigma of the pooling kernel, posts",
+                                            low=0.3, high=10.0)
+    fuse_change_seed_k: float = param(4.5, "fuse change regions: a region needs fuse_change_min_posts posts "
+                                      "whose pooled residual is this many standard deviations from the "
+                                      "preload", low=1.0, high=100.0)
+    fuse_change_grow_k: float = param(3.0, "fuse change regions: a region holds the connected posts at this "
+                                      "many standard deviations around its seeds (<= fuse_change_seed_k)",
+                                      low=1.0, high=100.0)
+    fuse_change_min_posts: int = param(3, "fuse change regions: posts at fuse_change_seed_k a region needs",
+                                       low=1, high=10000)
+    fuse_change_min_points: float = param(3.0, "fuse change regions: a seed post's pooled residual must rest "
+                                          "on at least this many points (effective number)", low=1.0,
+                                          high=10000.0)
+    fuse_change_estimate_kernel_posts: float = param(
+        1.0, "fuse change regions: sigma of the kernel that estimates the changed surface in a region, posts",
+        low=0.3, high=10.0)
+    fuse_change_min_m: float = param(2.0, "fuse change regions: a region post is written only where its "
+                                     "estimated change is at least this, metres", low=0.0, high=1000.0)
     fuse_slope_correction: bool = param(True, "fuse: move each point's height to its post along the "
                                         "preloaded map's local slope (needs a fractional cell lookup)")
     z_min_m: float = param(-500.0, "lowest plausible point height, metres MSL (Dead Sea -430 m)",
@@ -137,6 +159,18 @@ class MapperConfig:
         if self.k_min > self.k_max:
             raise ConfigError(f"MapperConfig.k_min = {self.k_min} exceeds k_max = {self.k_max}; "
                               "use k_min <= k_max")
+        if self.fuse_change_grow_k > self.fuse_change_seed_k:
+            raise ConfigError(f"MapperConfig.fuse_change_grow_k = {self.fuse_change_grow_k} exceeds "
+                              f"fuse_change_seed_k = {self.fuse_change_seed_k}; use grow_k <= seed_k")
+
+    def change_config(self) -> ChangeConfig:
+        """The :class:`ChangeConfig` these fields describe (the preload's error: ``prior_sigma_m``)."""
+        return ChangeConfig(kernel_posts=self.fuse_change_kernel_posts, seed_k=self.fuse_change_seed_k,
+                            grow_k=self.fuse_change_grow_k, min_seed_posts=self.fuse_change_min_posts,
+                            min_seed_points=self.fuse_change_min_points,
+                            preload_sigma_m=self.prior_sigma_m,
+                            estimate_kernel_posts=self.fuse_change_estimate_kernel_posts,
+                            min_change_m=self.fuse_change_min_m)
 
     def nested_config(self) -> NestedConfig:
         """The :class:`NestedConfig` these fields describe (sub-GMM K range = the global one)."""
@@ -226,6 +260,7 @@ class TerrainMapper:
         self._preload = elevation
         self._fractional_lookup = fractional_lookup
         self._projection: PostProjection | None = None
+        self._regions: ChangeRegions | None = None
         self._check_projection(self.config)
         self._build_projection()
         self._window: deque[NDArray[np.float64]] = deque(maxlen=self.config.window_scans)
@@ -259,6 +294,33 @@ class TerrainMapper:
     def _build_projection(self) -> None:
         if self._uses_fuse(self.config) and self._fractional_lookup is not None and self._projection is None:
             self._projection = PostProjection(self._preload, self._fractional_lookup)
+        if self._uses_regions(self.config) and self._regions is None:
+            self._regions = ChangeRegions(self._preload, self.config.change_config())
+
+    def _uses_regions(self, config: MapperConfig) -> bool:
+        return (self._uses_fuse(config) and config.fuse_error_model == "stated" and config.fuse_change_regions
+                and self._fractional_lookup is not None)
+
+    @property
+    def change_regions(self) -> ChangeRegions | None:
+        """The pooled change evidence and its regions (None unless ``fuse`` with change regions runs)."""
+        return self._regions
+
+    def layers(self) -> dict[str, NDArray[np.float32]]:
+        """Every layer the mapper holds, by name (views): the map's four (:meth:`ElevationMap.layers`),
+        then the change layers when there are any (:meth:`change_layers`). What is published and saved."""
+        return {**self.map.layers(), **self.change_layers()}
+
+    def change_layers(self) -> dict[str, NDArray[np.float32]]:
+        """The change layers beside the map's four, by name, shape (rows, cols), float32 (views).
+
+        ``change_z``: the pooled residual against the preload in standard deviations (signed; 0 without
+        evidence), the statistic the regions are decided on; ``change_region``: 1 where a change region
+        holds the map's value, 0 elsewhere. Empty unless ``fuse`` runs with change regions.
+        """
+        if self._regions is None:
+            return {}
+        return {"change_z": self._regions.z, "change_region": self._regions.held_layer}
 
     def check_reconfigure(self, config: MapperConfig) -> dict[str, tuple[object, object]]:
         """The fields ``config`` changes, ``{name: (old, new)}``, if this mapper can take it while running.
@@ -299,6 +361,7 @@ class TerrainMapper:
         self.config = config
         if was_fuse and not self._uses_fuse(config):
             self.map.drop_fuse_state()
+            self._regions = None
         self._build_projection()
         if changes:
             logger.debug("mapper reconfigured: %s", ", ".join(f"{k} {a!r} -> {b!r}"
@@ -334,6 +397,8 @@ class TerrainMapper:
         self._preload = preload
         self._fractional_lookup = fractional_lookup
         self._projection = None
+        if self._regions is not None:
+            self._regions = self._regions.moved(offset, preload)
         self._check_projection(self.config)
         self._build_projection()
         self._last_nested = None
@@ -436,10 +501,35 @@ class TerrainMapper:
                 scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma, sigma_v=sigma_post,
                 tau_gamma=cfg.tau_gamma, change_k=cfg.fuse_change_k,
                 min_reset_points=cfg.fuse_min_reset_points)
+        if self._regions is not None:
+            self._add_change_evidence(scan, z_post=z_post, sigma_post=sigma_post, gamma=gamma)
         return self.map.apply_fuse(
             scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma, sigma=sigma_post,
             tau_gamma=cfg.fuse_tau_gamma, gate_k=cfg.fuse_gate_k, change_k=cfg.fuse_small_change_k,
-            min_reset_points=cfg.fuse_min_reset_points)
+            min_reset_points=cfg.fuse_min_reset_points, regions=self._regions)
+
+    def _add_change_evidence(self, scan: FilteredScan, *, z_post: NDArray[np.float64],
+                             sigma_post: NDArray[np.float64], gamma: NDArray[np.float64]) -> None:
+        """This scan's residuals against the preload into the change regions' evidence.
+
+        The residual at the post, ``z_post − P(p) = ẑ − P(x̂)`` (less the curvature term), is the change
+        where the point truly lies; its variance is the ``fuse`` rule's ``σ_post² / γ``, and its footprint
+        the radar's σ_h (σ_h/√2 per axis), in posts of the map's spacing.
+        """
+        assert self._regions is not None and self._projection is not None
+        if scan.frac_rows is None or scan.frac_cols is None:
+            return
+        cfg = self.config
+        pre = np.asarray(self._preload, dtype=np.float64)[scan.rows, scan.cols]
+        ok = (np.isfinite(pre) & np.isfinite(z_post) & np.isfinite(sigma_post) & np.isfinite(gamma)
+              & (gamma > cfg.fuse_tau_gamma) & (gamma > 0.0))
+        if not ok.any():
+            return
+        sigma = np.maximum(sigma_post[ok], SIGMA_FLOOR_M)
+        per_axis = scan.sigma_h[ok] / np.sqrt(2.0)
+        dy, dx = self._projection.spacing_m
+        self._regions.add(scan.frac_rows[ok], scan.frac_cols[ok], residual=z_post[ok] - pre[ok],
+                          q=sigma * sigma / gamma[ok], sigma_rows=per_axis / dy, sigma_cols=per_axis / dx)
 
     def process_scan(self, scan_id: int, points: object) -> ScanResult:
         """Process one radar scan.

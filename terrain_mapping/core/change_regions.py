@@ -1,0 +1,497 @@
+"""Change regions: radar evidence against the preload pooled over neighbouring posts, in flight.
+
+Why pooling. With the paper's radar a changed post receives one or two points over a whole flight, each
+with a vertical error at its post of ~10 m (σ_post, :mod:`terrain_mapping.core.post_projection`): no
+per-post test can tell a 15 m change from noise on that, but a change covers many neighbouring posts, and
+their evidence together can.
+
+The model. A point ``i`` reported at fractional post position ``x̂ᵢ`` with height ``ẑᵢ`` has the residual
+against the preload ``P`` (bilinear, with the curvature correction of the post projection)
+
+    rᵢ = ẑᵢ − P(x̂ᵢ),   rᵢ ~ N(δ(xᵢ), qᵢ),   qᵢ = σ_post,ᵢ² / γᵢ,
+
+where ``δ = T − P`` is the change at the point's true position ``xᵢ``, which lies around ``x̂ᵢ`` with the
+point's horizontal error σ_h (σ_h/√2 per axis). Its evidence is spread over the posts by the probability
+``fᵢₚ`` that it lies on post ``p`` (the Gaussian's mass over the post's cell, over the 5 × 5 posts around
+it), and accumulated per post in information form over the whole flight:
+
+    Wₚ = Σᵢ fᵢₚ / qᵢ,   Sₚ = Σᵢ fᵢₚ rᵢ / qᵢ.
+
+Pooled over the neighbourhood by a normalised Gaussian kernel ``k`` of ``kernel_posts`` posts (``∗`` a
+convolution), the change at ``p`` is estimated and tested as
+
+    m = (k∗S) / (k∗W),   v_r = (k²∗W) / (k∗W)²,   z = m / √(v_r + σ_b²).
+
+``v_r`` is the radar's share of the variance of ``m`` (an upper bound: a point spread over several posts
+is counted as independent evidence on each, and by Jensen's inequality that overstates its variance);
+``σ_b`` is the preload's own stated error (``prior_sigma_m``), which pooling does not average away: a real
+DTED's errors are correlated over hundreds of metres, so a pooled residual of a few metres over a patch is
+what an honest preload looks like, not a change. A change of less than ``seed_k · σ_b`` is therefore not
+told from the preload's error, however many points fall on it.
+
+Regions. Posts with ``|z| >= grow_k`` are candidates; 8-connected candidates of one sign form a component;
+a component is a change region when at least ``min_seed_posts`` of its posts reach ``|z| >= seed_k`` on
+the evidence of at least ``min_seed_points`` points (Kish's effective number): a single point 4σ off,
+spread over the posts of its footprint, would otherwise seed a region by itself (measured: 1 in 10
+simulated flights over a noisy preload).
+Regions are re-decided from all the evidence whenever new evidence reaches them, so they grow, merge and
+firm up as scans come in, and a region whose pooled residual later evidence pulls back under the
+thresholds is withdrawn.
+
+Designed false-alarm rate. Under no change (δ = 0) and the stated errors, ``z`` is standard normal at each
+post; it is correlated over about ``2 · kernel_posts`` posts each way, so ``n`` posts with evidence offer
+about ``n / (4π h²)`` independent tests (h = ``kernel_posts``): ~110 for the ~3,000 posts a 100-scan flight
+of the paper's radar leaves evidence on. Later scans add to the evidence of earlier ones, so the looks of
+one flight are correlated, but not at first, when a few points carry each patch: counting each test as
+at most 10 looks, a seed at ``seed_k`` = 4.5 (6.8e-6 two-sided) gives at most
+:data:`DESIGN_FALSE_REGIONS_PER_FLIGHT` = 0.01 false regions per flight (one in 100 flights). Simulated
+under the model (``test/core/test_change_regions.py``, 20 flights at three times that density per post,
+over an exact and over a noisy preload) no region appears; at ``seed_k`` = 4 two did in 20 flights over
+the noisy preload, which is why the default is 4.5. The measured rate on the radar's own flights is
+printed by ``terrain-mapping experiment changes``.
+
+The changed surface. Inside a region the change is re-estimated from the region's evidence alone, by the
+same kernel normalised over the region's posts (edges are not pulled towards the unchanged ground around
+them): ``δ̂ₚ = (k∗(S·1_R)) / (k∗(W·1_R))`` with variance ``(k²∗(W·1_R)) / (k∗(W·1_R))²``, and the map
+there is ``P + δ̂`` with that variance.
+
+Cost. Per scan, the points are spread (25 weights each) and the kernel, the labelling and the region
+estimate run on the box the scan touched, widened by the kernel's reach and by the extent of the regions
+that reach into it: nothing scales with the size of the map.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.special import ndtr
+
+__all__ = [
+    "DESIGN_FALSE_REGIONS_PER_FLIGHT", "ChangeConfig", "ChangeRegions", "RegionChanges", "RegionSummary",
+]
+
+#: The false-alarm rate the defaults are designed for: change regions per 100-scan flight over unchanged
+#: terrain whose errors are as stated (see the module docstring for the count behind it).
+DESIGN_FALSE_REGIONS_PER_FLIGHT = 0.01
+
+#: Posts each way over which a point's footprint is spread (5 × 5): σ_h/√2 is at most ~0.7 posts for the
+#: points the filter keeps (σ_v < 17 m, σ_h ≈ 17 m at 5 km), so the cut-off is beyond 3σ.
+_FOOTPRINT_RADIUS = 2
+#: The kernel's reach, in multiples of its σ (scipy's default truncation is 4).
+_KERNEL_TRUNCATE = 3.0
+
+
+@dataclass(frozen=True)
+class ChangeConfig:
+    """The change estimator's parameters (the mapper declares them as ``fuse_change_*``).
+
+    Attributes
+    ----------
+    kernel_posts : float
+        σ of the Gaussian pooling kernel, posts.
+    seed_k, grow_k : float
+        A region needs ``min_seed_posts`` posts at ``|z| >= seed_k`` and holds the 8-connected posts at
+        ``|z| >= grow_k`` around them (``grow_k <= seed_k``).
+    min_seed_posts : int
+        Posts at ``seed_k`` a region needs.
+    min_seed_points : float
+        A seed post's pooled residual must rest on at least this many points (Kish's effective number
+        ``(Σ wᵢ)² / Σ wᵢ²`` of the kernel-weighted points): one wild point, spread over the posts of its
+        footprint, would otherwise seed a region on its own.
+    preload_sigma_m : float
+        1-σ of the preload's error that pooling does not average away, metres.
+    estimate_kernel_posts : float
+        σ of the kernel that estimates the changed surface inside a region, posts (narrower than the
+        detection kernel: measured on the demo, 1.0 post halves the smoothing bias at a mound's top for
+        little more noise).
+    min_change_m : float
+        A region post is written only where its estimated change is at least this, metres: the pooled
+        test blurs a region's edge by about a post (the radar's horizontal error and the kernel), and the
+        posts just outside a change, which did not change, are left to the cell-level rule.
+    """
+
+    kernel_posts: float = 1.5
+    seed_k: float = 4.5
+    grow_k: float = 3.0
+    min_seed_posts: int = 3
+    min_seed_points: float = 3.0
+    preload_sigma_m: float = 2.0
+    estimate_kernel_posts: float = 1.0
+    min_change_m: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.grow_k <= self.seed_k:
+            raise ValueError(f"change grow_k = {self.grow_k} must be in (0, seed_k = {self.seed_k}]")
+        if not self.kernel_posts > 0.0 or self.min_seed_posts < 1 or not self.preload_sigma_m >= 0.0:
+            raise ValueError(f"invalid change config {self!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class RegionChanges:
+    """What one look at the regions changed (flat post indices).
+
+    Attributes
+    ----------
+    cells, value, variance : ndarray, shape (M,)
+        Posts inside a region whose estimate is new or moved: the height to write (metres MSL) and its
+        variance (m²).
+    left : ndarray, shape (L,), int64
+        Posts that were in a region and no longer are: the cell-level rule's value applies again.
+    """
+
+    cells: NDArray[np.int64]
+    value: NDArray[np.float64]
+    variance: NDArray[np.float64]
+    left: NDArray[np.int64]
+
+    @classmethod
+    def empty(cls) -> RegionChanges:
+        i = np.empty(0, dtype=np.int64)
+        f = np.empty(0)
+        return cls(cells=i, value=f, variance=f.copy(), left=i.copy())
+
+
+@dataclass(frozen=True, eq=False)
+class RegionSummary:
+    """What change regions did over a run, small enough to send back from a worker.
+
+    Attributes
+    ----------
+    found, withdrawn : int
+        Regions found and withdrawn over the run.
+    held : ndarray, shape (M,), int64
+        Posts (flat indices) whose map value the regions hold at the end.
+    shape : (rows, cols)
+    """
+
+    found: int
+    withdrawn: int
+    held: NDArray[np.int64]
+    shape: tuple[int, int]
+
+    def held_mask(self) -> NDArray[np.bool_]:
+        """``held`` as a mask of shape ``shape``."""
+        out = np.zeros(self.shape[0] * self.shape[1], dtype=bool)
+        out[self.held] = True
+        return out.reshape(self.shape)
+
+
+class ChangeRegions:
+    """Per-post evidence of change against a preload, and the change regions it supports.
+
+    Parameters
+    ----------
+    preload : ndarray, shape (rows, cols)
+        The preloaded heights, metres MSL (NaN = no data: no evidence is kept there, no region enters).
+    config : ChangeConfig
+    write_tol_m : float
+        A region post is written again only when its estimate moved by more than this, metres (so a big
+        region is not rewritten whole at every scan for centimetres).
+
+    Layers (shape (rows, cols)): :attr:`z` (the pooled residual in standard deviations, 0 without
+    evidence), :attr:`offset` (the pooled residual ``m``, metres), :attr:`region` (region label, 0 =
+    none; labels are renumbered as regions merge, so they name regions within one look only) and
+    :attr:`estimate` (the region's estimated change, NaN outside regions).
+    """
+
+    def __init__(self, preload: NDArray[np.floating], config: ChangeConfig | None = None, *,
+                 write_tol_m: float = 0.05) -> None:
+        self.config = config or ChangeConfig()
+        self._preload = np.asarray(preload, dtype=np.float32)
+        shape = self._preload.shape
+        self.w = np.zeros(shape)
+        self.s = np.zeros(shape)
+        self.w2 = np.zeros(shape)
+        self.n_eff = np.zeros(shape, dtype=np.float32)
+        self.z = np.zeros(shape, dtype=np.float32)
+        self.offset = np.zeros(shape, dtype=np.float32)
+        self.region = np.zeros(shape, dtype=np.int32)
+        self.estimate = np.full(shape, np.nan, dtype=np.float32)
+        self._estimate_var = np.full(shape, np.nan, dtype=np.float32)
+        self._write_tol = float(write_tol_m)
+        self._next_label = 1
+        self._dirty: list[int] | None = None  # [r0, r1, c0, c1] of the evidence added since the last look
+        h = self.config.kernel_posts
+        self._reach = math.ceil(_KERNEL_TRUNCATE * h)
+        # The squared normalised kernel is a Gaussian of σ h/√2 scaled by Σk² (1/(4πh²) in the continuum);
+        # computed on the discrete kernel so the variance is exact for the kernel actually used.
+        x = np.arange(-self._reach, self._reach + 1)
+        k1 = np.exp(-0.5 * (x / h) ** 2)
+        k1 /= k1.sum()
+        self._k1 = k1
+        self._k1_sq = k1 * k1
+        he = self.config.estimate_kernel_posts
+        ke = np.exp(-0.5 * (x / he) ** 2)
+        ke /= ke.sum()
+        self._ke, self._ke_sq = ke, ke * ke
+        #: Regions found and withdrawn so far (a region that merges is not withdrawn).
+        self.regions_found = 0
+        self.regions_withdrawn = 0
+        #: When a list, :meth:`add` appends each call's ``(nearest post (flat), residual, q)`` arrays to it:
+        #: the raw evidence, for the experiments' oracles (off by default: it grows with the flight).
+        self.point_log: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]] | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        r, c = self._preload.shape
+        return int(r), int(c)
+
+    # -- evidence -------------------------------------------------------------------------------------
+    def add(self, frac_rows: NDArray[np.float64], frac_cols: NDArray[np.float64], *,
+            residual: NDArray[np.float64], q: NDArray[np.float64], sigma_rows: NDArray[np.float64],
+            sigma_cols: NDArray[np.float64]) -> None:
+        """Add points' residuals against the preload, spread over the posts they may lie on.
+
+        Parameters
+        ----------
+        frac_rows, frac_cols : ndarray, shape (n,)
+            Fractional post position of each point (post ``(r, c)`` at exactly ``(r, c)``).
+        residual : ndarray, shape (n,)
+            ``ẑ − P(x̂)``, metres.
+        q : ndarray, shape (n,)
+            Its variance, m² (> 0).
+        sigma_rows, sigma_cols : ndarray, shape (n,)
+            1-σ of the point's true position along rows and columns, in posts (0: exactly where reported).
+        """
+        n = residual.shape[0]
+        if n == 0:
+            return
+        rows, cols = self.shape
+        r0 = np.rint(frac_rows).astype(np.int64)
+        c0 = np.rint(frac_cols).astype(np.int64)
+        if self.point_log is not None:
+            on = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
+            self.point_log.append(((r0 * cols + c0)[on], residual[on].copy(), q[on].copy()))
+        wr = _cell_mass(frac_rows - r0, sigma_rows)
+        wc = _cell_mass(frac_cols - c0, sigma_cols)
+        # Accumulate on the box the footprints cover (a bincount on it, no sort), then add it to the map.
+        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
+        a0, a1 = max(0, int(r0.min()) - _FOOTPRINT_RADIUS), min(rows, int(r0.max()) + _FOOTPRINT_RADIUS + 1)
+        b0, b1 = max(0, int(c0.min()) - _FOOTPRINT_RADIUS), min(cols, int(c0.max()) + _FOOTPRINT_RADIUS + 1)
+        if a0 >= a1 or b0 >= b1:
+            return
+        h, w = a1 - a0, b1 - b0
+        lr = r0[:, None] + off[None, :] - a0
+        lc = c0[:, None] + off[None, :] - b0
+        # Footprint cells off the box are off the map: their mass is lost, not moved.
+        wr = np.where((lr >= 0) & (lr < h), wr, 0.0)
+        wc = np.where((lc >= 0) & (lc < w), wc, 0.0)
+        idx = (np.clip(lr, 0, h - 1)[:, :, None] * w + np.clip(lc, 0, w - 1)[:, None, :]).ravel()
+        fq = (wr[:, :, None] * wc[:, None, :] * (1.0 / q)[:, None, None]).ravel()
+        res = np.repeat(residual, off.size * off.size)
+        box = (slice(a0, a1), slice(b0, b1))
+        valid = np.isfinite(self._preload[box])
+        self.w[box] += np.where(valid, np.bincount(idx, weights=fq, minlength=h * w).reshape(h, w), 0.0)
+        self.s[box] += np.where(valid, np.bincount(idx, weights=fq * res, minlength=h * w).reshape(h, w), 0.0)
+        self.w2[box] += np.where(valid, np.bincount(idx, weights=fq * fq, minlength=h * w).reshape(h, w), 0.0)
+        r_lo, r_hi, c_lo, c_hi = a0, a1 - 1, b0, b1 - 1
+        if self._dirty is None:
+            self._dirty = [r_lo, r_hi, c_lo, c_hi]
+        else:
+            d = self._dirty
+            self._dirty = [min(d[0], r_lo), max(d[1], r_hi), min(d[2], c_lo), max(d[3], c_hi)]
+
+    # -- regions --------------------------------------------------------------------------------------
+    def look(self) -> RegionChanges:
+        """Re-decide the regions wherever evidence came in since the last look; what changed."""
+        if self._dirty is None:
+            return RegionChanges.empty()
+        rows, cols = self.shape
+        reach = self._reach
+        d0, d1, e0, e1 = self._dirty
+        self._dirty = None
+        # Posts whose pooled value moved: the new evidence's box widened by the kernel's reach.
+        box = (max(0, d0 - reach), min(rows, d1 + reach + 1), max(0, e0 - reach), min(cols, e1 + reach + 1))
+        self._pool(box)
+        # Components that reach into the box, whole: grow the crop until none of them touches its edge.
+        margin = 16
+        while True:
+            crop = (max(0, box[0] - margin), min(rows, box[1] + margin),
+                    max(0, box[2] - margin), min(cols, box[3] + margin))
+            member, decided, touches_edge = self._decide(crop, box)
+            if not touches_edge or crop == (0, rows, 0, cols):
+                break
+            margin *= 2
+        return self._estimate(crop, member, decided)
+
+    def _pool(self, box: tuple[int, int, int, int]) -> None:
+        """The pooled residual and its z-score on ``box`` (the input read with the kernel's margin)."""
+        rows, cols = self.shape
+        r0, r1, c0, c1 = box
+        reach = self._reach
+        a0, a1, b0, b1 = max(0, r0 - reach), min(rows, r1 + reach), max(0, c0 - reach), min(cols, c1 + reach)
+        w, s, w2 = self.w[a0:a1, b0:b1], self.s[a0:a1, b0:b1], self.w2[a0:a1, b0:b1]
+        kw, ks, k2w, k2w2 = (self._smooth(x, sq) for x, sq in ((w, False), (s, False), (w, True), (w2, True)))
+        inner = (slice(r0 - a0, r1 - a0), slice(c0 - b0, c1 - b0))
+        kw, ks, k2w, k2w2 = kw[inner], ks[inner], k2w[inner], k2w2[inner]
+        has = kw > 1e-12
+        safe = np.where(has, kw, 1.0)
+        m = np.where(has, ks / safe, 0.0)
+        v_r = np.where(has, k2w / (safe * safe), np.inf)
+        sb2 = self.config.preload_sigma_m ** 2
+        z = np.where(has, m / np.sqrt(v_r + sb2), 0.0)
+        self.offset[r0:r1, c0:c1] = m
+        self.z[r0:r1, c0:c1] = z
+        # Kish's effective number of points behind m: one point spread over its footprint counts as
+        # about one, however many posts it touches.
+        self.n_eff[r0:r1, c0:c1] = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
+
+    def _smooth(self, x: NDArray[np.float64], squared: bool, estimate: bool = False) -> NDArray[np.float64]:
+        """``x`` convolved with the kernel (``squared``: with the squared kernel); zero beyond the map."""
+        if estimate:
+            k = self._ke_sq if squared else self._ke
+        else:
+            k = self._k1_sq if squared else self._k1
+        y = ndimage.correlate1d(x, k, axis=0, mode="constant", cval=0.0)
+        return ndimage.correlate1d(y, k, axis=1, mode="constant", cval=0.0)
+
+    def _decide(self, crop: tuple[int, int, int, int], box: tuple[int, int, int, int]
+                ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], bool]:
+        """Region membership on ``crop`` where this look decides it; and whether a component it decides
+        touches the crop's edge (the caller widens the crop then).
+
+        Returns ``(member, decided, touches_edge)``, both arrays of the crop's shape. Decided are the
+        posts of ``box`` and one post around it (a component cut through the box is still adjacent to
+        it), and every candidate component reaching them: elsewhere ``z`` did not move and neither did
+        the decision.
+        """
+        cfg = self.config
+        r0, r1, c0, c1 = crop
+        z = self.z[r0:r1, c0:c1]
+        eight = np.ones((3, 3), dtype=bool)
+        near = np.zeros(z.shape, dtype=bool)
+        near[max(0, box[0] - 1 - r0):box[1] + 1 - r0, max(0, box[2] - 1 - c0):box[3] + 1 - c0] = True
+        member = np.zeros(z.shape, dtype=bool)
+        decided = near.copy()
+        touches = False
+        for sign in (1.0, -1.0):
+            cand = sign * z >= cfg.grow_k
+            labels, n = ndimage.label(cand, structure=eight)
+            if n == 0:
+                continue
+            idx = np.arange(1, n + 1)
+            reached = np.zeros(n + 1, dtype=bool)
+            reached[1:] = ndimage.maximum(near, labels, idx).astype(bool)
+            seed = (sign * z >= cfg.seed_k) & (self.n_eff[r0:r1, c0:c1] >= cfg.min_seed_points)
+            seeds = ndimage.sum_labels(seed, labels, idx)
+            keep = np.zeros(n + 1, dtype=bool)
+            keep[1:] = reached[1:] & (seeds >= cfg.min_seed_posts)
+            member |= keep[labels]
+            decided |= reached[labels]
+            edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+            touches |= bool(reached[edge].any())
+        return member, decided, touches
+
+    def _estimate(self, crop: tuple[int, int, int, int], member: NDArray[np.bool_],
+                  decided: NDArray[np.bool_]) -> RegionChanges:
+        """Apply the new membership on ``crop``, estimate the change in its regions; what to write."""
+        r0, r1, c0, c1 = crop
+        rows, cols = self.shape
+        sl = (slice(r0, r1), slice(c0, c1))
+        old_labels = self.region[sl].copy()
+        was = old_labels > 0
+        now = np.where(decided, member, was)
+        # Regions decided now are labelled afresh (merged regions take one label); the others keep theirs.
+        labels, n = ndimage.label(member, structure=np.ones((3, 3), dtype=bool))
+        if n:
+            had_old = ndimage.maximum(was, labels, np.arange(1, n + 1)).astype(bool)
+            self.regions_found += int((~had_old).sum())
+        gone = np.setdiff1d(np.unique(old_labels[was & ~now]), np.unique(old_labels[now]))
+        self.regions_withdrawn += int(gone.size)
+        self.region[sl] = np.where(decided, np.where(member, labels + self._next_label - 1, 0),
+                                   old_labels).astype(np.int32)
+        self._next_label += n
+        if not now.any() and not np.isfinite(self.estimate[sl]).any():
+            return RegionChanges.empty()  # no region here, before or now: nothing to estimate or release
+        # The estimate from the regions' own evidence: the kernel normalised over region posts only.
+        reach = self._reach
+        a0, a1, b0, b1 = max(0, r0 - reach), min(rows, r1 + reach), max(0, c0 - reach), min(cols, c1 + reach)
+        mask = self.region[a0:a1, b0:b1] > 0
+        w = np.where(mask, self.w[a0:a1, b0:b1], 0.0)
+        s = np.where(mask, self.s[a0:a1, b0:b1], 0.0)
+        inner = (slice(r0 - a0, r1 - a0), slice(c0 - b0, c1 - b0))
+        kw, ks, k2w = (self._smooth(x, sq, True)[inner] for x, sq in ((w, False), (s, False), (w, True)))
+        has = now & (kw > 1e-12)
+        safe = np.where(has, kw, 1.0)
+        est = np.where(has, ks / safe, np.nan)
+        var = np.where(has, k2w / (safe * safe), np.nan)
+        # A region post whose own estimate is a small change is left to the cell-level rule: the pooled
+        # test blurs a region's edge over a post or so, and the posts just outside a change are unchanged.
+        has &= np.abs(np.where(has, est, 0.0)) >= self.config.min_change_m
+        # ``estimate`` is finite exactly where the regions hold the map: what was held and is not any more
+        # goes back to the cell-level rule; a held post is written when its estimate is new or moved.
+        old_est = self.estimate[sl]
+        held_before = np.isfinite(old_est)
+        left = held_before & ~has
+        moved = has & (~held_before | (np.abs(est - old_est) > self._write_tol))
+        self.estimate[sl] = np.where(moved, est, np.where(has, old_est, np.nan)).astype(np.float32)
+        self._estimate_var[sl] = np.where(moved, var, np.where(has, self._estimate_var[sl], np.nan)
+                                          ).astype(np.float32)
+        rr, cc = np.nonzero(moved)
+        pre = self._preload[sl][moved].astype(np.float64)
+        lr, lc = np.nonzero(left)
+        return RegionChanges(cells=((rr + r0) * cols + (cc + c0)).astype(np.int64), value=pre + est[moved],
+                             variance=var[moved], left=((lr + r0) * cols + (lc + c0)).astype(np.int64))
+
+    def summary(self) -> RegionSummary:
+        """The run's regions in brief (:class:`RegionSummary`)."""
+        return RegionSummary(found=self.regions_found, withdrawn=self.regions_withdrawn,
+                             held=np.flatnonzero(self.held).astype(np.int64), shape=self.shape)
+
+    @property
+    def held_layer(self) -> NDArray[np.float32]:
+        """:attr:`held` as a float32 layer (1 = held by a region, 0 = not), shape (rows, cols)."""
+        return self.held.astype(np.float32)
+
+    @property
+    def held(self) -> NDArray[np.bool_]:
+        """Posts whose map value the regions hold, shape (rows, cols)."""
+        return np.isfinite(self.estimate)
+
+    # -- a map that moves -----------------------------------------------------------------------------
+    def moved(self, offset: tuple[int, int], preload: NDArray[np.floating]) -> ChangeRegions:
+        """This evidence on another window of the same post lattice (``ElevationMap.moved``'s offset).
+
+        The evidence and the layers are carried where the windows overlap; posts new to the window start
+        without evidence. The regions are re-decided at the next look over the carried evidence.
+        """
+        out = ChangeRegions(preload, self.config, write_tol_m=self._write_tol)
+        dr, dc = (int(v) for v in offset)
+        rows, cols = self.shape
+        nr, nc = out.shape
+        a0, a1 = max(0, -dr), min(nr, rows - dr)
+        b0, b1 = max(0, -dc), min(nc, cols - dc)
+        if a0 < a1 and b0 < b1:
+            dst = (slice(a0, a1), slice(b0, b1))
+            src = (slice(a0 + dr, a1 + dr), slice(b0 + dc, b1 + dc))
+            for name in ("w", "s", "w2", "n_eff", "z", "offset", "region", "estimate", "_estimate_var"):
+                getattr(out, name)[dst] = getattr(self, name)[src]
+        out._next_label = self._next_label
+        out.point_log = None if self.point_log is None else []
+        out.regions_found, out.regions_withdrawn = self.regions_found, self.regions_withdrawn
+        return out
+
+    def estimate_variance(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
+        """The variance of the region estimate at posts (flat indices), m² (NaN outside regions)."""
+        return self._estimate_var.reshape(-1)[cells].astype(np.float64)
+
+
+def _cell_mass(frac: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per point, the probability mass of N(frac, σ²) over the cells ``-R..R`` around 0, normalised.
+
+    ``frac`` is the point's offset from its nearest post (in [-0.5, 0.5]), ``σ`` its 1-σ in posts; with
+    σ = 0 all the mass is on the nearest post.
+    """
+    off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1, dtype=np.float64)
+    exact = sigma <= 1e-9
+    s = np.where(exact, 1.0, sigma)[:, None]
+    hi = ndtr((off[None, :] + 0.5 - frac[:, None]) / s)
+    lo = ndtr((off[None, :] - 0.5 - frac[:, None]) / s)
+    mass = hi - lo
+    mass[exact] = (off == 0.0).astype(np.float64)
+    total = mass.sum(axis=1, keepdims=True)
+    return np.asarray(mass / np.where(total > 0, total, 1.0))
