@@ -7,6 +7,9 @@
     map.terrain_source: sample:jacksboro  # preloaded map: sample:jacksboro, synthetic:rough|moderate|smooth, or a DTED/GeoTIFF file (a path or package://...); allowed any text
     map.terrain_seed: 0  # seed of a synthetic terrain source; allowed [0, inf]
     map.spacing_arcsec: 1.0  # post spacing of the map, arc-seconds (1 = DTED Level 2); allowed (0, 60]
+    map.preload_error_sigma_m: 0.0  # std of a correlated Gaussian error added to the preloaded map, metres (0 = none); allowed [0, inf]
+    map.preload_error_correlation_m: 0.0  # correlation length L of that error, metres: corr(d) = exp(-d^2 / (2 L^2)); must be > 0 when preload_error_sigma_m is; allowed [0, inf]
+    map.preload_error_seed: 0  # seed of that error field; allowed [0, inf]
     map.frame_id: map  # the frame radar points must be in; allowed any text
     map.elevation_period_s: 1.0  # publish terrain/elevation at most once per this many seconds of sim time (scan stamps); allowed (0, 3600] [live]
     map.scan_queue_depth: 1000  # scans queued for processing; realtime runs use 1 so a slow mapper drops scans (counted) instead of falling behind; allowed [1, 100000]
@@ -42,6 +45,14 @@
     mapper.fuse_tau_gamma: 0.0  # fuse (stated): points need gamma_max above this to count; 0 takes every point, weighted by gamma (a hard gate selects points by height); allowed [0, 1] [live]
     mapper.fuse_gate_k: 3.0  # fuse (stated): a point disagrees with its cell beyond this many standard deviations; allowed (0, 100] [live]
     mapper.fuse_small_change_k: 4.0  # fuse (stated): a cell resets when its agreeing mean departs from its base by more than this many standard deviations; allowed (0, 100] [live]
+    mapper.fuse_change_regions: true  # fuse (stated): pool the evidence against the preload over neighbouring posts into change regions, estimated from all their points (core/change_regions.py); allowed true or false
+    mapper.fuse_change_kernel_posts: 1.5  # fuse change regions: sigma of the pooling kernel, posts; allowed [0.3, 10]
+    mapper.fuse_change_seed_k: 4.5  # fuse change regions: a region needs fuse_change_min_posts posts whose pooled residual is this many standard deviations from the preload; allowed [1, 100]
+    mapper.fuse_change_grow_k: 3.0  # fuse change regions: a region holds the connected posts at this many standard deviations around its seeds (<= fuse_change_seed_k); allowed [1, 100]
+    mapper.fuse_change_min_posts: 3  # fuse change regions: posts at fuse_change_seed_k a region needs; allowed [1, 10000]
+    mapper.fuse_change_min_points: 3.0  # fuse change regions: a seed post's pooled residual must rest on at least this many points (effective number); allowed [1, 10000]
+    mapper.fuse_change_estimate_kernel_posts: 1.0  # fuse change regions: sigma of the kernel that estimates the changed surface in a region, posts; allowed [0.3, 10]
+    mapper.fuse_change_min_m: 2.0  # fuse change regions: a region post is written only where its estimated change is at least this, metres; allowed [0, 1000]
     mapper.fuse_slope_correction: true  # fuse: move each point's height to its post along the preloaded map's local slope (needs a fractional cell lookup); allowed true or false
     mapper.z_min_m: -500.0  # lowest plausible point height, metres MSL (Dead Sea -430 m); allowed [-12000, 10000]
     mapper.z_max_m: 9000.0  # highest plausible point height, metres MSL (Everest 8849 m); allowed [-12000, 100000]

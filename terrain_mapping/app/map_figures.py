@@ -1,4 +1,5 @@
-"""The map figures of a run report: shaded relief with the updates, signed error maps, replace vs fuse.
+"""The map figures of a run report: shaded relief with the updates, signed error maps, replace vs fuse,
+and the change regions a ``fuse`` run detected against the injected changes.
 
 Every map is drawn in the grid's own coordinates, degrees of longitude (x) and latitude (y), straight
 from its geo transform (the map is a grid of lat/lon posts), with an aspect that makes a metre look the
@@ -23,18 +24,23 @@ from matplotlib.axes import Axes
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import LightSource, ListedColormap, Normalize
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 from matplotlib.patheffects import Normal, Stroke
 from matplotlib.ticker import Formatter, MaxNLocator
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # type: ignore[import-untyped]
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from terrain_mapping.app.figures import new_figure, save_figure
 from terrain_mapping.app.map_layers import ChangeOutline, Extent, GeoView, MapScales, error_limit_m
 
 __all__ = [
+    "CHANGE_Z_LIMIT",
     "DegreeFormatter",
+    "draw_change_panels",
     "draw_error_panels",
     "error_norm",
+    "plot_change_regions",
     "plot_error_maps",
     "plot_rule_comparison",
     "plot_terrain_updates",
@@ -45,6 +51,11 @@ _TERRAIN = ListedColormap(matplotlib.colormaps["terrain"](np.linspace(0.22, 1.0,
 #: Red = the map is above the truth, blue = below; grey = not observed.
 _ERROR_CMAP = matplotlib.colormaps["RdBu_r"].with_extremes(bad="#e6e6e6", over="#67001f", under="#053061")
 _HALO = [Stroke(linewidth=3.5, foreground="white"), Normal()]
+#: Half-range of the pooled change statistic's colour scale, standard deviations: one scale for every run
+#: (the default thresholds, 3 and 4, sit inside it; larger values take the end colours).
+CHANGE_Z_LIMIT = 10.0
+#: The change regions' fill: lowered (blue), raised (red); posts without a region are left blank.
+_REGION_CMAP = ListedColormap(["#2166ac", "#b2182b"]).with_extremes(bad="#ffffff00")
 Grids = list[NDArray[Any]]
 LatLon = NDArray[np.floating]
 
@@ -405,4 +416,114 @@ def plot_rule_comparison(
     fig = new_figure(4.4 * len(panels) + 0.8, 5.0)
     draw_error_panels(fig, panels, observed=observed, view=view, limit_m=scales.error_m, outlines=outlines,
                       track_latlon=track_latlon, crop_margin_m=crop_margin_m, title=title)
+    return save_figure(fig, path, dpi=dpi)
+
+
+def _region_sign(change_z: NDArray[np.float64], change_region: NDArray[np.float64]) -> NDArray[np.float64]:
+    """1 on held posts of a raised region, 0 on a lowered one's, NaN off the regions."""
+    held = np.nan_to_num(change_region) > 0.5
+    return np.where(held, (change_z > 0).astype(np.float64), np.nan)
+
+
+def draw_change_panels(
+    fig: Figure,
+    *,
+    change_z: NDArray[np.floating],
+    change_region: NDArray[np.floating],
+    view: GeoView,
+    outlines: Sequence[ChangeOutline] = (),
+    track_latlon: LatLon | None = None,
+    crop_margin_m: float | None = 500.0,
+    zoom_margin_m: float | None = 250.0,
+    title: str = "",
+) -> Figure:
+    """The change regions a ``fuse`` mapper detected, against the injected changes; returns ``fig``.
+
+    Left: the pooled residual against the preload ``change_z`` (standard deviations, red = the radar sees
+    the ground above the preload) over every post with evidence, on the fixed scale ``±CHANGE_Z_LIMIT``,
+    grey where there is none (``change_z`` exactly 0), the regions hatched. Right, closer in (the
+    injected changes and the regions): the regions filled, red for a raised one and blue for a lowered
+    one. Both panels outline the injected changes (dashed: the truth's own footprints, as on the error
+    maps) and draw the flight track.
+
+    Parameters
+    ----------
+    change_z, change_region : ndarray, shape (rows, cols) on ``view.grid``
+        ``TerrainMapper.change_layers()``: the signed pooled residual, and 1 where a region holds the map.
+    view : GeoView
+        The map's post grid.
+    outlines, track_latlon : optional
+        The injected changes and the flight track ((lat, lon), shape (m, 2)).
+    crop_margin_m, zoom_margin_m : float or None
+        Left: the posts with evidence and the changes plus ``crop_margin_m``; right: the changes and the
+        regions plus ``zoom_margin_m`` (metres); None = the whole grid.
+    title : str
+        Figure title.
+    """
+    z = np.asarray(change_z, dtype=np.float64)
+    region = np.nan_to_num(np.asarray(change_region, dtype=np.float64))
+    evidence = np.isfinite(z) & (z != 0.0)
+    held = region > 0.5
+    n_regions = int(ndimage.label(held, structure=np.ones((3, 3), dtype=bool))[1])
+    hatch = {"hatches": ["////"], "colors": "none", "zorder": 3}
+
+    def box(mask: NDArray[np.bool_], margin_m: float | None) -> Extent | None:
+        if margin_m is None:
+            return None
+        return view.box_around([view.cells_latlon(mask), *_outline_points(outlines)], float(margin_m))
+
+    left, right = np.atleast_1d(fig.subplots(1, 2))
+    arrays, ext = _crop([np.where(evidence, z, np.nan), held.astype(np.float64)], view.extent,
+                        box(evidence | held, crop_margin_m))
+    (z_shown, held_shown), ext = _display(arrays, ["absmax", "max"], ext)
+    image = left.imshow(np.ma.masked_invalid(z_shown), extent=ext, origin="upper", cmap=_ERROR_CMAP,
+                        norm=error_norm(CHANGE_Z_LIMIT), interpolation="nearest")
+    handles: list[Any] = []
+    if np.nan_to_num(held_shown).any():
+        left.contourf(np.nan_to_num(held_shown), levels=[0.5, 1.5], extent=ext, origin="upper", **hatch)
+        left.contour(np.nan_to_num(held_shown), levels=[0.5], extent=ext, origin="upper", colors="black",
+                     linewidths=0.8, zorder=3)
+        handles.append(Patch(facecolor="none", edgecolor="black", hatch="////",
+                             label=f"detected region ({n_regions})"))
+    _geo_axes(left, view, ext)
+
+    arrays, zoom = _crop([_region_sign(z, region)], view.extent, box(held, zoom_margin_m))
+    (sign_shown,), zoom = _display(arrays, ["max"], zoom)
+    right.imshow(np.ma.masked_invalid(sign_shown), extent=zoom, origin="upper", cmap=_REGION_CMAP,
+                 vmin=0.0, vmax=1.0, interpolation="nearest")
+    _geo_axes(right, view, zoom, ylabel=False)
+    right.xaxis.set_major_locator(MaxNLocator(nbins=3, steps=[1, 2, 2.5, 5, 10]))  # labels of 3 decimals
+    for i, ax in enumerate((left, right)):
+        _draw_changes(ax, outlines, labels=i == 1)
+        _draw_track(ax, track_latlon)
+    left.set_title("pooled residual vs the preload, z (σ)", fontsize=10)
+    right.set_title(f"detected change regions: {n_regions} ({int(held.sum())} posts held)", fontsize=10)
+    own, _ = left.get_legend_handles_labels()
+    left.legend(handles=[*own, *handles], loc="upper left", fontsize=7, framealpha=0.85)
+    right.legend(handles=[Patch(color="#b2182b", label="raised region"),
+                          Patch(color="#2166ac", label="lowered region")],
+                 loc="upper left", fontsize=7, framealpha=0.85)
+    fig.colorbar(image, ax=left, shrink=0.85, extend="both",
+                 label="z = pooled residual / its σ; grey: no evidence")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_change_regions(
+    path: str | Path,
+    *,
+    change_z: NDArray[np.floating],
+    change_region: NDArray[np.floating],
+    view: GeoView,
+    outlines: Sequence[ChangeOutline] = (),
+    track_latlon: LatLon | None = None,
+    crop_margin_m: float | None = 500.0,
+    title: str = "detected change regions vs the injected changes",
+    dpi: int = 120,
+) -> Path:
+    """:func:`draw_change_panels` as a PNG; returns the path."""
+    fig = new_figure(10.0, 5.0)
+    draw_change_panels(fig, change_z=change_z, change_region=change_region, view=view, outlines=outlines,
+                       track_latlon=track_latlon, crop_margin_m=crop_margin_m, title=title)
     return save_figure(fig, path, dpi=dpi)

@@ -294,8 +294,12 @@ class MapWindow:
         return out
 
     def write_back(self, blocks: list[Block]) -> int:
-        """Write ``blocks`` of the window to the store; returns the posts written."""
-        layers = self.mapper.map.layers()
+        """Write ``blocks`` of the window to the store; returns the posts written.
+
+        The map's four layers, and the mapper's change layers when it has them (``fuse`` with change
+        regions), which the store keeps for the refined tiles (:mod:`terrain_mapping.domain.layer_store`).
+        """
+        layers = self.mapper.layers()
         return sum(self.store.write(self.grid, layers, b) for b in blocks)
 
     def departing(self, grid: PostGrid) -> list[Block]:
@@ -319,7 +323,10 @@ class MapWindow:
     def finish(self, out_dir: str | Path | None) -> tuple[RefinedTile, ...]:
         """Write the window back, then every cell the window covered as refined tiles (DTED Level 2 +
         GeoTIFF, :func:`write_refined_tiles`) under ``out_dir``; cells with no input tile and no update
-        (the window reached past the tiles given) are not written. ``out_dir`` None: write back only."""
+        (the window reached past the tiles given) are not written. ``out_dir`` None: write back only.
+
+        The GeoTIFFs hold the store's bands: the four layers, then ``change_z`` and ``change_region``
+        when the mapper has change layers (the DTED is the same either way)."""
         self.write_back([(0, self.grid.rows, 0, self.grid.cols)])
         if out_dir is None:
             return ()

@@ -28,10 +28,16 @@ from terrain_mapping.core.mapper import ScanResult
 from terrain_mapping.core.point_filter import PointFilter
 from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.domain.errors import BagError, ConversionError
+from terrain_mapping.domain.layer_store import CHANGE_LAYER_NAMES
 from terrain_mapping.domain.radar_scan import RadarScanData
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.bag_types import open_bag
-from terrain_mapping.ros.conversions import map_updates_from_msg, radar_scan_from_msg, scan_stats_from_msg
+from terrain_mapping.ros.conversions import (
+    elevation_grid_to_layers,
+    map_updates_from_msg,
+    radar_scan_from_msg,
+    scan_stats_from_msg,
+)
 from terrain_mapping.ros.diagnostics import (
     REASON_DUPLICATE,
     REASON_MAP_ORIGIN,
@@ -44,7 +50,7 @@ from terrain_mapping.ros.diagnostics import (
     safe_int,
 )
 
-__all__ = ["RunRecord", "ScanLog", "UpdateBlock", "run_record_from_bag"]
+__all__ = ["RunRecord", "ScanLog", "UpdateBlock", "change_layers_from_bag", "run_record_from_bag"]
 
 log = logging.getLogger(__name__)
 
@@ -281,3 +287,56 @@ def run_record_from_bag(
     if record.skipped:
         log.warning("bag %s: %d message(s) skipped: %s", bag, sum(record.skipped.values()), record.skipped)
     return record
+
+
+def change_layers_from_bag(
+    bag: str | Path,
+    shape: tuple[int, int],
+    *,
+    map_origin_deg: tuple[float, float] | None = None,
+    namespace: str = topics.ROOT_NAMESPACE,
+) -> dict[str, NDArray[np.float32]]:
+    """The change layers of a recorded run on its whole map, from the bag's ``/terrain/elevation``.
+
+    For a graph whose mapper ran in another process, the recording is all there is of its change layers.
+    Each ElevationGrid holds the map around the flight as it then was (its row/column offset places it in
+    the ``shape`` map): the grids are laid down in recording order, later over earlier, so each post holds
+    its value when last published. Posts never published are 0 (no evidence, as in the mapper's own
+    layers). A change after the last published map (within ``map.elevation_period_s`` of the end, unless
+    the run published the final map) is not in the bag.
+
+    Returns ``{"change_z", "change_region"}`` float32 arrays of ``shape``, or ``{}`` when no ElevationGrid
+    of this map carried them (a ``replace`` run, a bag recorded before them). Grids of another map size or
+    origin (``map_origin_deg``, when given) and messages that cannot be decoded are skipped.
+
+    Raises
+    ------
+    BagError
+        The bag cannot be opened.
+    """
+    (topic,) = topics.resolved((topics.ELEVATION,), namespace)
+    out = {name: np.zeros(shape, dtype=np.float32) for name in CHANGE_LAYER_NAMES}
+    found = False
+    reader = open_bag(bag)
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _t, raw in reader.messages(connections=conns):
+            try:
+                layers, georef = elevation_grid_to_layers(reader.deserialize(raw, conn.msgtype))
+            except Exception as exc:  # rosbags raises several types on bytes that do not fit the type
+                log.warning("bag %s: skipping a %s message: %s: %s", bag, topic, type(exc).__name__, exc)
+                continue
+            if not all(name in layers for name in CHANGE_LAYER_NAMES):
+                continue
+            if (georef.full_rows, georef.full_cols) != tuple(shape) or (
+                    map_origin_deg is not None and map_origin_mismatch(
+                        (georef.origin_lat_deg, georef.origin_lon_deg), map_origin_deg) is not None):
+                continue
+            r0, c0 = georef.row_offset, georef.col_offset
+            for name in CHANGE_LAYER_NAMES:
+                part = layers[name]
+                out[name][r0:r0 + part.shape[0], c0:c0 + part.shape[1]] = part
+            found = True
+    finally:
+        reader.close()
+    return out if found else {}

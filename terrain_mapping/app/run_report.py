@@ -22,7 +22,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from radar_sim.scenario_terrain import ScenarioTerrain
-from terrain_mapping.app.map_figures import plot_error_maps, plot_rule_comparison, plot_terrain_updates
+from terrain_mapping.app.map_figures import (
+    plot_change_regions,
+    plot_error_maps,
+    plot_rule_comparison,
+    plot_terrain_updates,
+)
 from terrain_mapping.app.map_layers import ChangeOutline, GeoView, MapScales, change_outlines
 from terrain_mapping.app.metrics import compute_metrics, write_metrics
 from terrain_mapping.app.report import plot_scan_panel
@@ -140,6 +145,7 @@ def write_run_outputs(
     truth_posts: NDArray[np.float32] | None = None,
     extra: dict[str, Any] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    change_layers: Mapping[str, NDArray[np.floating]] | None = None,
 ) -> dict[str, Any]:
     """Score ``record`` and write the run's outputs into ``out_dir``; returns the metrics.
 
@@ -150,10 +156,19 @@ def write_run_outputs(
     ``run_info.json`` (``extra``: wall time, layout, message counts; and ``figure_scales``),
     ``scenario.yaml`` (the resolved parameters), ``map_before.tif`` and
     ``map_after.tif`` (elevation, EPSG:4326 posts), ``figures/terrain_updates.png`` (paper Fig. 5),
-    ``figures/scan_panel.png`` (Fig. 6) and ``figures/error_maps.png`` (signed error before and after).
+    ``figures/scan_panel.png`` (Fig. 6), ``figures/error_maps.png`` (signed error before and after) and,
+    with ``change_layers``, ``figures/change_regions.png``.
     The maps have lat/lon axes, the scenario's changes outlined and the flight track drawn; their colour
     scales are :class:`ReportMaps` ``.scales`` (the scenario's, whatever the rule), recorded in
     ``run_info.json`` as ``figure_scales``.
+
+    ``change_layers``: ``change_z`` and ``change_region`` on the scenario's grid, as the run's mapper
+    left them (``TerrainMapper.change_layers()`` of a ``fuse`` run with change regions; for a graph
+    whose mapper ran in another process,
+    :func:`~terrain_mapping.app.bag_views.change_layers_from_bag`). When given and not empty the report
+    also draws ``figures/change_regions.png``: the detected regions and the pooled residual, the
+    scenario's changes outlined and the flight track
+    (:func:`~terrain_mapping.app.map_figures.plot_change_regions`).
 
     Raises
     ------
@@ -162,7 +177,7 @@ def write_run_outputs(
     """
     try:
         return _write_run_outputs(Path(out_dir), scenario, terrain=terrain, record=record,
-                                  truth_posts=truth_posts, extra=extra,
+                                  truth_posts=truth_posts, extra=extra, change_layers=change_layers,
                                   step=_Steps(progress, REPORT_STEPS))
     except OSError as exc:
         where = f" {exc.filename}" if exc.filename else ""
@@ -177,6 +192,7 @@ def _write_run_outputs(
     record: RunRecord,
     truth_posts: NDArray[np.float32] | None,
     extra: dict[str, Any] | None,
+    change_layers: Mapping[str, NDArray[np.floating]] | None,
     step: _Steps,
 ) -> dict[str, Any]:
     figs = out / "figures"
@@ -229,11 +245,23 @@ def _write_run_outputs(
         title=f"{label}: map − truth over the observed cells",
     )
     step()
+    if change_layers and {"change_z", "change_region"} <= set(change_layers):
+        plot_change_regions(
+            figs / "change_regions.png",
+            change_z=change_layers["change_z"],
+            change_region=change_layers["change_region"],
+            view=maps.view,
+            outlines=maps.outlines,
+            track_latlon=track,
+            title=f"{label}: detected change regions vs the injected changes (dashed)",
+        )
+    step()  # counted either way, so the total is known before the run ends
     return metrics
 
 
-#: Steps of :func:`write_run_outputs` reported to its ``progress``: metrics, GeoTIFFs, three figures.
-REPORT_STEPS = 5
+#: Steps of :func:`write_run_outputs` reported to its ``progress``: metrics, GeoTIFFs, three figures and
+#: the change regions' (drawn for a run with change layers only).
+REPORT_STEPS = 6
 
 
 class _Steps:

@@ -8,6 +8,16 @@ it left, it reads them from here, so a second pass over a cell continues from wh
 refined. At the end :meth:`TileLayerStore.write_refined` turns every cell into the refined tiles of
 :mod:`terrain_mapping.domain.tile_writer` (DTED Level 2 + layered GeoTIFF).
 
+The change layers. When the layers of the store's first write hold the mapper's change layers
+(:data:`CHANGE_LAYER_NAMES`, ``change_z`` and ``change_region``: ``fuse`` with change regions), every cell
+file of the store gets them too, as bands 5 and 6 after the four, so the refined tiles carry them for every
+post the window covered. They are kept for the tiles only: :meth:`TileLayerStore.read` gives the four
+layers a window takes back, and the mapper's change evidence does not come back with them (a post the
+window re-enters starts without evidence, :meth:`ChangeRegions.moved
+<terrain_mapping.core.change_regions.ChangeRegions.moved>`), so the change bands of a post are those of the
+last window that wrote it back. A later write without them (the mapper switched away from ``fuse``) writes
+NaN there; a store whose first write had none keeps four bands.
+
 A post on a degree line belongs to the cells on both sides and is written into both (DTED tiles share
 their edge posts). The working files are tiled, uncompressed and sparse (GDAL's ``SPARSE_OK``): blocks
 never written take no disk and read as NaN, and a window is rewritten in place.
@@ -31,12 +41,14 @@ from terrain_mapping.domain.errors import DemError
 from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.domain.tile_index import dted_cell_name
 
-__all__ = ["LAYER_NAMES", "TileLayerStore"]
+__all__ = ["CHANGE_LAYER_NAMES", "LAYER_NAMES", "TileLayerStore"]
 
 logger = logging.getLogger(__name__)
 
 #: The layers a store keeps, in band order.
 LAYER_NAMES = ("elevation", "variance", "update_count", "last_update_scan")
+#: The mapper's change layers (``TerrainMapper.change_layers()``), kept after the four when present.
+CHANGE_LAYER_NAMES = ("change_z", "change_region")
 _EPS = 1e-6  # of a post spacing: float noise of degrees computed as north - r * d
 
 Block = tuple[int, int, int, int]
@@ -74,10 +86,19 @@ class TileLayerStore:
         self._per_deg = round(per_deg)
         self._name_of = name_of or dted_cell_name
         self._cells: dict[tuple[int, int], Path] = {}
+        #: The bands of the cell files, decided by the first write (the four, and the change layers if
+        #: that write had them).
+        self._bands: tuple[str, ...] | None = None
         #: Posts written back so far (a post on a degree line counts once per cell).
         self.posts_written = 0
 
     # ------------------------------------------------------------------ geometry
+    @property
+    def band_names(self) -> tuple[str, ...]:
+        """The bands of the store's cell files (:data:`LAYER_NAMES`, and :data:`CHANGE_LAYER_NAMES` when
+        the first write held them; the four before any write)."""
+        return self._bands or LAYER_NAMES
+
     @property
     def cells(self) -> tuple[tuple[int, int], ...]:
         """(south, west) of the cells written so far, sorted."""
@@ -132,12 +153,13 @@ class TileLayerStore:
         path = self.path_of(south, west)
         path.parent.mkdir(parents=True, exist_ok=True)
         grid = self.cell_grid(south, west)
-        profile = dict(driver="GTiff", width=grid.cols, height=grid.rows, count=len(LAYER_NAMES),
+        bands = self.band_names
+        profile = dict(driver="GTiff", width=grid.cols, height=grid.rows, count=len(bands),
                        dtype="float32", crs="EPSG:4326", transform=grid.transform, nodata=float("nan"),
                        tiled=True, blockxsize=256, blockysize=256, interleave="band", sparse_ok=True)
         try:
             with rasterio.open(path, "w", **profile) as dst:
-                for i, name in enumerate(LAYER_NAMES, start=1):
+                for i, name in enumerate(bands, start=1):
                     dst.set_band_description(i, name)
         except (RasterioError, OSError) as exc:
             raise DemError(f"cannot create {path}: {exc}") from exc
@@ -147,19 +169,27 @@ class TileLayerStore:
     def write(self, grid: PostGrid, layers: Mapping[str, NDArray[np.floating]], block: Block) -> int:
         """Write ``block`` = (r0, r1, c0, c1) of ``grid``'s layers back to the cells it touches.
 
-        Returns the number of posts written (a post on a degree line once per cell).
+        ``layers`` holds the map's four layers and, optionally, the change layers (see the module
+        docstring); other names are ignored. Returns the number of posts written (a post on a degree line
+        once per cell).
         """
         missing = [k for k in LAYER_NAMES if k not in layers]
         if missing:
             raise DemError(f"layers lack {', '.join(missing)}; give the map's four layers")
+        if self._bands is None:
+            has_changes = all(k in layers for k in CHANGE_LAYER_NAMES)
+            self._bands = LAYER_NAMES + (CHANGE_LAYER_NAMES if has_changes else ())
+        bands = self._bands
         written = 0
         for cell, (r0, r1, c0, c1), (a0, a1, b0, b1) in self._pieces(grid, block):
             path = self._cells.get(cell) or self._create(*cell)
             window = Window(b0, a0, b1 - b0, a1 - a0)
             try:
                 with rasterio.open(path, "r+") as dst:
-                    for i, name in enumerate(LAYER_NAMES, start=1):
-                        dst.write(np.asarray(layers[name][r0:r1, c0:c1], dtype=np.float32), i, window=window)
+                    for i, name in enumerate(bands, start=1):
+                        part = (np.asarray(layers[name][r0:r1, c0:c1], dtype=np.float32) if name in layers
+                                else np.full((r1 - r0, c1 - c0), np.nan, dtype=np.float32))
+                        dst.write(part, i, window=window)
             except (RasterioError, OSError) as exc:
                 raise DemError(f"cannot write back to {path}: {exc}") from exc
             written += (r1 - r0) * (c1 - c0)
@@ -176,7 +206,7 @@ class TileLayerStore:
             window = Window(b0, a0, b1 - b0, a1 - a0)
             try:
                 with rasterio.open(path) as src:
-                    data = src.read(window=window)
+                    data = src.read(list(range(1, len(LAYER_NAMES) + 1)), window=window)
             except (RasterioError, OSError) as exc:
                 raise DemError(f"cannot read back {path}: {exc}") from exc
             for i, name in enumerate(LAYER_NAMES):
@@ -185,13 +215,14 @@ class TileLayerStore:
         return out
 
     def cell_layers(self, south: int, west: int) -> dict[str, NDArray[np.float32]]:
-        """All four layers of a written cell, shape ``cell_grid(south, west).shape``."""
+        """Every layer of a written cell (the four, then the change layers if the store keeps them; see
+        :attr:`band_names`), shape ``cell_grid(south, west).shape``."""
         path = self._cells.get((south, west))
         if path is None:
             raise DemError(f"cell {self._name_of(south, west)} was never written back")
         try:
             with rasterio.open(path) as src:
                 return {name: src.read(i).astype(np.float32, copy=False)
-                        for i, name in enumerate(LAYER_NAMES, start=1)}
+                        for i, name in enumerate(self.band_names, start=1)}
         except (RasterioError, OSError) as exc:
             raise DemError(f"cannot read back {path}: {exc}") from exc

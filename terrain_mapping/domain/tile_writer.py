@@ -14,8 +14,10 @@ inputs):
 - ``<name>.tif``: float32 bands on the map's own posts over the cell (3601 x 3601 at 1″, EPSG:4326,
   pixel centres on the posts like GDAL's DTED, nodata NaN), one band per layer with the layer's name as
   its band description: ``elevation`` (as in the DTED, at full resolution and not rounded), then the
-  map's other layers (``variance``, ``update_count``, ``last_update_scan``), NaN where the map did not
-  cover the cell.
+  map's other layers (``variance``, ``update_count``, ``last_update_scan``), then, for a mapper with
+  change regions (``fuse``), its change layers ``change_z`` (the pooled residual against the preload,
+  standard deviations) and ``change_region`` (1 where a detected change region holds the map's value),
+  NaN where the map did not cover the cell. Every layer given is written, in the order given.
 
 A DTED tile's edge posts are shared with its neighbour, so an update on a degree line is written into
 both tiles. The DTED header's accuracy and security fields are GDAL's defaults, not the input's.
@@ -154,8 +156,10 @@ def write_refined_tiles(
     cache : the tiled source the map was preloaded from (the heights of the untouched posts).
     grid : the map's posts (normally 1″); its spacing must divide a degree and, for the DTED, fall on
         the Level 2 posts.
-    layers : the map's layers by name, each shape ``grid.shape``, row 0 north (``ElevationMap.layers()``);
-        ``elevation`` (metres MSL) and ``update_count`` are required.
+    layers : the map's layers by name, each shape ``grid.shape``, row 0 north (``ElevationMap.layers()``,
+        and the mapper's ``change_layers()`` after them if any); ``elevation`` (metres MSL) and
+        ``update_count`` are required; each becomes a band of the GeoTIFF, the DTED takes ``elevation``
+        where ``update_count > 0``.
     include_unchanged : write every cell the map covers, not only the cells with an updated post.
     cells : (south, west) of the cells to write, optional (default: all the map touched). A map of one
         cell's posts touches its neighbours along the shared edges; ``cells=((south, west),)`` writes that

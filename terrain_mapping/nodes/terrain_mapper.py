@@ -8,6 +8,11 @@ With each ElevationGrid goes the same region as a ``grid_map_msgs/GridMap`` on `
 (transient local, frame ``map``): every layer of the map (``elevation``, ``variance``, ``update_count``,
 ``last_update_scan``) on a square metric grid of the map frame, each cell the value of its nearest post
 (:mod:`terrain_mapping.domain.metric_grid`), for grid_map tools and viewers that draw GridMap natively.
+Both messages carry, after those four, the mapper's change layers when it has them (``update_rule: fuse``
+with change regions, the default for fuse; :meth:`~terrain_mapping.core.mapper.TerrainMapper.change_layers`):
+``change_z``, the pooled residual against the preload in standard deviations (signed), and
+``change_region``, 1 where a detected change region holds the map's value, 0 elsewhere. A ``replace``
+mapper publishes the four layers only (:meth:`TerrainMapper.layers`).
 
 The elevation throttle runs on sim time, read from the scans' header stamps (the radar's clock): after
 each scan, a changed map goes out when that scan is stamped at least ``elevation_period_s`` after the
@@ -16,7 +21,7 @@ publishes about 25 maps, one per second of flight, the same on every run (a wall
 publish as many as the run's wall time allowed, a different number each run). A change in the last
 scans of a run goes out with the next scan, or when the graph runner publishes the final map.
 
-The service ``~/save_map`` writes the whole map (every layer) to a GeoTIFF.
+The service ``~/save_map`` writes the whole map (every layer, the change layers too) to a GeoTIFF.
 
 Parameters ``map.*`` (:class:`MapNodeConfig`) and ``mapper.*``
 (:class:`~terrain_mapping.core.mapper.MapperConfig`) are read-only once the node runs, but for the live
@@ -61,10 +66,11 @@ from terrain_mapping_msgs.srv import SaveMap
 
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
 from terrain_mapping.domain.config import param, validate
-from terrain_mapping.domain.errors import ConversionError, ScenarioError, TerrainMappingError
+from terrain_mapping.domain.errors import ConfigError, ConversionError, ScenarioError, TerrainMappingError
 from terrain_mapping.domain.map_io import save_layers_geotiff
 from terrain_mapping.domain.metric_grid import metric_grid_of_region, resample_to_metric
-from terrain_mapping.domain.post_grid import PostGrid, resample_to_posts
+from terrain_mapping.domain.post_grid import PostGrid
+from terrain_mapping.domain.preload_error import PreloadError, preload_posts
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.domain.terrain_sources import load_terrain
 from terrain_mapping.domain.tile_writer import RefinedTile
@@ -109,6 +115,17 @@ class MapNodeConfig:
     spacing_arcsec: float = param(
         1.0, "post spacing of the map, arc-seconds (1 = DTED Level 2)", low=0.0, high=60.0, low_exclusive=True
     )
+    # The scenario's terrain.preload_error, so that a node started from a parameter file builds the same
+    # preload as the scenario (graph runs with --processes): the same field, value for value.
+    preload_error_sigma_m: float = param(
+        0.0, "std of a correlated Gaussian error added to the preloaded map, metres (0 = none)",
+        low=0.0,
+    )
+    preload_error_correlation_m: float = param(
+        0.0, "correlation length L of that error, metres: corr(d) = exp(-d^2 / (2 L^2)); must be > 0 when "
+        "preload_error_sigma_m is", low=0.0,
+    )
+    preload_error_seed: int = param(0, "seed of that error field", low=0)
     frame_id: str = param("map", "the frame radar points must be in")
     elevation_period_s: float = param(
         1.0,
@@ -131,6 +148,28 @@ class MapNodeConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.preload_error_sigma_m > 0 and not self.preload_error_correlation_m > 0:
+            raise ConfigError(
+                f"MapNodeConfig.preload_error_correlation_m = {self.preload_error_correlation_m!r} must be "
+                f"> 0 when preload_error_sigma_m is ({self.preload_error_sigma_m!r})"
+            )
+
+    @property
+    def preload_error(self) -> PreloadError | None:
+        """The error field added to the preload, or None (``preload_error_sigma_m`` 0)."""
+        if self.preload_error_sigma_m == 0:
+            return None
+        return PreloadError(sigma_m=self.preload_error_sigma_m,
+                            correlation_m=self.preload_error_correlation_m, seed=self.preload_error_seed)
+
+    @classmethod
+    def preload_error_params(cls, error: PreloadError | None) -> dict[str, Any]:
+        """The ``preload_error_*`` fields that make :attr:`preload_error` ``error`` (all 0 for None)."""
+        if error is None:
+            return {"preload_error_sigma_m": 0.0, "preload_error_correlation_m": 0.0, "preload_error_seed": 0}
+        return {"preload_error_sigma_m": float(error.sigma_m),
+                "preload_error_correlation_m": float(error.correlation_m),
+                "preload_error_seed": int(error.seed)}
 
 
 #: What ``terrain_mapper --help`` says (checked against the publishers, subscriptions and services the
@@ -259,7 +298,9 @@ class TerrainMapperNode(Node):
             )
         dem = load_terrain(resolve_path(source, parameter="map.terrain_source"),
                            seed=self.node_config.terrain_seed)
-        grid, preload = resample_to_posts(dem, spacing_arcsec=self.node_config.spacing_arcsec)
+        # The scenario's own call (radar_sim.scenario_terrain), so both build the same preload.
+        grid, preload = preload_posts(dem, spacing_arcsec=self.node_config.spacing_arcsec,
+                                      error=self.node_config.preload_error)
         mapper = TerrainMapper(
             preload, grid.cells_of_xy, config, fractional_lookup=grid.fractional_cells_of_xy
         )
@@ -378,7 +419,7 @@ class TerrainMapperNode(Node):
 
     def elevation_msg(self) -> ElevationGrid:
         rs, cs = self.region()
-        layers = {name: arr[rs, cs] for name, arr in self.mapper.map.layers().items()}
+        layers = {name: arr[rs, cs] for name, arr in self.mapper.layers().items()}
         georef = grid_region_georef(self.grid, rs, cs)
         msg = layers_to_elevation_grid(layers, georef)
         if self._last_header is not None:
@@ -389,7 +430,7 @@ class TerrainMapperNode(Node):
         """The region of :meth:`region` as a GridMap on the map frame's metric grid (stamp: the last scan)."""
         rs, cs = self.region()
         metric = metric_grid_of_region(self.grid, rs, cs)
-        msg = grid_map_msg(resample_to_metric(self.grid, self.mapper.map.layers(), metric), metric)
+        msg = grid_map_msg(resample_to_metric(self.grid, self.mapper.layers(), metric), metric)
         if self._last_header is not None:
             msg.header = self._last_header
         return msg
@@ -461,8 +502,9 @@ def carried_footprints(footprints: deque[tuple[int, int, int, int]], old: PostGr
 
 
 def save_map_geotiff(path: str, mapper: TerrainMapper, grid: PostGrid) -> Path:
-    """Write every layer of the map as a band of one GeoTIFF (EPSG:4326, NaN = no data)."""
-    return save_layers_geotiff(path, mapper.map.layers(), transform=grid.transform, crs=grid.crs)
+    """Write every layer of the mapper (:meth:`TerrainMapper.layers`) as a band of one GeoTIFF, named by
+    its band description (EPSG:4326, NaN = no data)."""
+    return save_layers_geotiff(path, mapper.layers(), transform=grid.transform, crs=grid.crs)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -390,3 +390,32 @@ def test_the_player_adapts_to_several_recorded_publishers_as_rosbag2_does(tmp_pa
         3, DurabilityPolicy.TRANSIENT_LOCAL, ReliabilityPolicy.RELIABLE)
     assert (two.depth, two.durability, two.reliability) == (
         7, DurabilityPolicy.VOLATILE, ReliabilityPolicy.BEST_EFFORT)
+
+
+def test_a_fuse_graphs_bag_carries_the_change_layers_and_the_report_reads_them_back(scenario, terrain,
+                                                                                     recorded, tmp_path):
+    from terrain_mapping.app.graph import run_graph
+    from terrain_mapping.app.run_record import change_layers_from_bag
+    from terrain_mapping.app.run_report import write_run_outputs
+
+    fuse = scenario.with_overrides(mapper={"update_rule": "fuse"})
+    world = build_world(fuse, terrain=terrain)
+    run = run_graph(fuse, tmp_path / "run", world=world, timeout_s=120)
+    decoded = _decoded_by_topic(run.bag_dir)
+    four = ["elevation", "variance", "update_count", "last_update_scan"]
+    for topic in (bag_topics.ELEVATION, bag_topics.GRID_MAP):
+        assert all(list(m.layers) == [*four, "change_z", "change_region"] for m in decoded[topic]), topic
+    # The map the mapper left, on every post: the graph ran it in this process (and published the final
+    # map), so what a report of a graph run in processes reads from its bag is the mapper's own.
+    frame = terrain.grid.frame
+    back = change_layers_from_bag(run.bag_dir, terrain.grid.shape, map_origin_deg=(frame.lat0_deg,
+                                                                                    frame.lon0_deg))
+    want = world.mapper.change_layers()
+    assert set(back) == set(want) and want["change_region"].sum() >= 20
+    for name in want:
+        np.testing.assert_array_equal(back[name], want[name], err_msg=name)
+    # a bag of another map (another origin), and a replace run's: no change layers
+    assert change_layers_from_bag(run.bag_dir, terrain.grid.shape, map_origin_deg=(0.0, 0.0)) == {}
+    assert change_layers_from_bag(recorded.bag_dir, terrain.grid.shape) == {}
+    write_run_outputs(tmp_path / "report", fuse, terrain=terrain, record=run.record, change_layers=back)
+    assert (tmp_path / "report" / "figures" / "change_regions.png").is_file()

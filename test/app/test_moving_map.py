@@ -21,7 +21,7 @@ from terrain_mapping.app.sortie import run_sortie, sortie_from_mapping
 from terrain_mapping.core.mapper import TerrainMapper
 from terrain_mapping.domain.dem import write_geotiff
 from terrain_mapping.domain.geo import MapFrame
-from terrain_mapping.domain.layer_store import TileLayerStore
+from terrain_mapping.domain.layer_store import CHANGE_LAYER_NAMES, LAYER_NAMES, TileLayerStore
 from terrain_mapping.domain.tile_cache import TileCache
 
 from ..domain.tiles import mosaic, mosaic_dem, write_dted_tiles
@@ -41,7 +41,8 @@ def tiles(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"dted": root / "dted", "holed": root / "holed", "merged": root / "merged"}
 
 
-def _sortie(source: Path | list[str], waypoints: list[tuple[float, float]], scans: int, **moving: Any):  # type: ignore[no-untyped-def]
+def _sortie(source: Path | list[str], waypoints: list[tuple[float, float]], scans: int, *,  # type: ignore[no-untyped-def]
+            mapper: dict[str, Any] | None = None, **moving: Any):
     return sortie_from_mapping({
         "name": "test",
         "terrain": {"source": source if isinstance(source, list) else str(source),
@@ -51,6 +52,7 @@ def _sortie(source: Path | list[str], waypoints: list[tuple[float, float]], scan
                   "altitude_m": 1500},
         "moving_map": {"reanchor_km": 1.0, "margin_km": 0.2, "truth_spacing_m": 20.0, **moving},
         "radar": {"range_max_m": 5000.0, "initial_limit_deg": 3.0},
+        "mapper": mapper or {},
         "scans": scans,
     })
 
@@ -134,6 +136,7 @@ def test_posts_left_behind_are_written_back_and_the_tiles_out_hold_every_update(
     tile = result.tiles[0]
     with rasterio.open(tile.geotiff_path) as src:
         names = src.descriptions
+        assert names == LAYER_NAMES  # replace: no change layers
         elev, count = src.read(names.index("elevation") + 1), src.read(names.index("update_count") + 1)
     top, left = -37 * 3600, -85 * 3600
     keys = np.array(list(last), dtype=np.int64)
@@ -145,6 +148,35 @@ def test_posts_left_behind_are_written_back_and_the_tiles_out_hold_every_update(
     # some posts were updated on the way out, left, and updated again on the way back
     revisits = [p for p in result.placements if p.scan_id > 0]
     assert times.max() >= 2 and len(revisits) >= 10
+
+
+def test_the_tiles_of_a_fuse_sortie_carry_its_change_layers_beside_the_dted(tiles: dict[str, Path],
+                                                                           tmp_path: Path) -> None:
+    result = run_sortie(_sortie(tiles["dted"], CORNER_ROUTE, 60, mapper={"update_rule": "fuse"}), tmp_path)
+    assert [t.name for t in result.tiles] == ["w085/n36", "w084/n36", "w085/n37", "w084/n37"]
+    held_near_mound = 0
+    frame = MapFrame(37.004, -83.997)  # centred on the mound of _sortie
+    for tile in result.tiles:
+        with rasterio.open(tile.dted_path) as dted:
+            assert dted.count == 1  # the DTED is the elevation alone, as for replace
+        with rasterio.open(tile.geotiff_path) as src:
+            assert src.descriptions == LAYER_NAMES + CHANGE_LAYER_NAMES
+            count, z, region = (src.read(src.descriptions.index(n) + 1)
+                                for n in ("update_count", "change_z", "change_region"))
+            transform = src.transform
+        # the change layers cover what the map covered (written back with the four), NaN elsewhere
+        np.testing.assert_array_equal(np.isfinite(z), np.isfinite(count))
+        np.testing.assert_array_equal(np.isfinite(region), np.isfinite(count))
+        assert set(np.unique(region[np.isfinite(region)])) <= {0.0, 1.0}
+        r, c = np.nonzero(region == 1.0)
+        if r.size:
+            lon, lat = rasterio.transform.xy(transform, r, c)
+            x, y, _ = frame.to_map(np.asarray(lat), np.asarray(lon))
+            distance = np.hypot(x, y)
+            assert distance.max() < 250.0 + 2 * 31.0, tile.name  # every held post on the mound
+            held_near_mound += int(np.sum(distance < 250.0))
+            assert z[r, c].min() > 0  # a raised mound
+    assert held_near_mound >= 20
 
 
 def test_the_window_is_centred_on_the_post_nearest_the_aircraft() -> None:

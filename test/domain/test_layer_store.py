@@ -7,7 +7,7 @@ import pytest
 import rasterio
 
 from terrain_mapping.domain.errors import DemError
-from terrain_mapping.domain.layer_store import LAYER_NAMES, TileLayerStore
+from terrain_mapping.domain.layer_store import CHANGE_LAYER_NAMES, LAYER_NAMES, TileLayerStore
 from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.domain.synthetic_tiles import WaveTerrain, write_dted_tiles
 from terrain_mapping.domain.tile_cache import TileCache
@@ -55,6 +55,31 @@ def test_a_block_written_later_replaces_only_its_posts_and_unwritten_posts_read_
     np.testing.assert_array_equal(back, want)
     beyond = store.read(_window(36 * 3600 + 1800, -85 * 3600 + 2000, 5, 5))
     assert all(np.isnan(a).all() for a in beyond.values())
+
+
+def test_change_layers_in_the_first_write_are_kept_for_the_tiles_and_not_read_back(tmp_path) -> None:
+    store = TileLayerStore(tmp_path)
+    grid = _window(36 * 3600 + 1800, -85 * 3600 + 1000, 30, 40)
+    layers = _layers(grid, 3)
+    changes = {"change_z": np.full(grid.shape, 4.5, np.float32),
+               "change_region": np.ones(grid.shape, np.float32)}
+    store.write(grid, {**layers, **changes}, (0, 30, 0, 40))
+    store.write(grid, _layers(grid, 4), (0, 10, 0, 10))  # the mapper left fuse: no change layers there now
+    assert store.band_names == LAYER_NAMES + CHANGE_LAYER_NAMES
+    assert set(store.read(grid)) == set(LAYER_NAMES)  # what a window takes back: the four
+    (cell,) = store.cells
+    with rasterio.open(store.path_of(*cell)) as src:
+        assert src.descriptions == LAYER_NAMES + CHANGE_LAYER_NAMES
+    kept = store.cell_layers(*cell)
+    assert list(kept) == list(LAYER_NAMES + CHANGE_LAYER_NAMES)
+    r, c = np.nonzero(np.isfinite(kept["change_z"]))
+    assert r.size == 30 * 40 - 10 * 10 and (kept["change_region"][r, c] == 1).all()
+    assert (kept["change_z"][r, c] == 4.5).all()
+    # a store whose first write had no change layers keeps four bands, whatever comes later
+    plain = TileLayerStore(tmp_path / "plain")
+    plain.write(grid, layers, (0, 30, 0, 40))
+    plain.write(grid, {**layers, **changes}, (0, 30, 0, 40))
+    assert plain.band_names == LAYER_NAMES and list(plain.cell_layers(*plain.cells[0])) == list(LAYER_NAMES)
 
 
 def test_a_window_off_the_stores_posts_is_refused(tmp_path) -> None:

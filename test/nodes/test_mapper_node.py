@@ -397,3 +397,31 @@ def test_recent_footprints_are_renumbered_into_the_window_the_map_moves_to() -> 
             np.testing.assert_allclose(old.latlon_of_cells(r0, c0), new.latlon_of_cells(nr0, nc0))
     other = PostGrid(north_deg=37.0, west_deg=-84.0, dlat_deg=3 * post, dlon_deg=3 * post, rows=9, cols=9)
     assert not carried_footprints(recent, old, other)
+
+
+def test_a_node_reading_the_scenarios_parameters_builds_its_preload_with_the_same_error(
+    scenario, terrain, tmp_path
+):
+    import yaml
+
+    from terrain_mapping.app import graph
+
+    # The map.* parameters a graph run with --processes gives the node, for a scenario with the key.
+    noisy = scenario.with_overrides(terrain={"preload_error": {"sigma_m": 2.5, "correlation_m": 250.0,
+                                                               "seed": 9}})
+    files = graph._params_files(noisy, tmp_path, noisy.scans)
+    (params,) = (v["ros__parameters"] for v in yaml.safe_load(files["terrain_mapper"].read_text()).values())
+    overrides = [Parameter(k, value=v) for k, v in params.items() if k.startswith("map.")]
+    reference = build_world(noisy)  # the preload of the pure loop (--no-ros) and of one-process graphs
+    with ros_session() as (context, executor):
+        node = TerrainMapperNode(context=context, parameter_overrides=overrides)
+        executor.add_node(node)
+        assert node.grid == reference.grid
+        assert reference.terrain.preload_error is not None
+        assert node.node_config.preload_error == reference.terrain.preload_error
+        np.testing.assert_array_equal(node.mapper.map.elevation, reference.terrain.preload)
+        assert not np.array_equal(node.mapper.map.elevation, terrain.preload)  # the scenario's, without
+        with pytest.raises(ConfigError, match=r"map\.preload_error_correlation_m"):
+            TerrainMapperNode(context=context, parameter_overrides=[
+                Parameter("map.terrain_source", value="sample:jacksboro"),
+                Parameter("map.preload_error_sigma_m", value=1.0)])
