@@ -81,6 +81,8 @@ DESIGN_FALSE_REGIONS_PER_FLIGHT = 0.01
 #: Posts each way over which a point's footprint is spread (5 × 5): σ_h/√2 is at most ~0.7 posts for the
 #: points the filter keeps (σ_v < 17 m, σ_h ≈ 17 m at 5 km), so the cut-off is beyond 3σ.
 _FOOTPRINT_RADIUS = 2
+#: Columns of a stored point: position (2), residual, q, row masses (5), column masses (5).
+_NCOL = 4 + 2 * (2 * _FOOTPRINT_RADIUS + 1)
 #: The kernel's reach, in multiples of its σ (scipy's default truncation is 4).
 _KERNEL_TRUNCATE = 3.0
 
@@ -108,6 +110,9 @@ class ChangeConfig:
         σ of the kernel that estimates the changed surface inside a region, posts (narrower than the
         detection kernel: measured on the demo, 1.0 post halves the smoothing bias at a mound's top for
         little more noise).
+    outlier_k : float
+        A region's point further than this many of its σ from the region's weighted median residual is
+        an outlier, left out of the region's confirmation and estimate.
     min_change_m : float
         A region post is written only where its estimated change is at least this, metres: the pooled
         test blurs a region's edge by about a post (the radar's horizontal error and the kernel), and the
@@ -122,6 +127,7 @@ class ChangeConfig:
     preload_sigma_m: float = 2.0
     estimate_kernel_posts: float = 1.0
     min_change_m: float = 2.0
+    outlier_k: float = 3.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.grow_k <= self.seed_k:
@@ -180,6 +186,64 @@ class RegionSummary:
         return out.reshape(self.shape)
 
 
+class _PointStore:
+    """Every point the estimator took, bucketed by the 32 × 32-post chunk of its nearest post.
+
+    Columns (:data:`_NCOL`): fractional row and column, residual (m), its variance q (m²), then the
+    footprint's mass over the 5 rows and the 5 columns around its nearest post (computed once, in
+    :meth:`ChangeRegions.add`). A region is confirmed and estimated from its own points
+    (:meth:`ChangeRegions._region_estimates`), which the per-post sums cannot give: an outlier is only
+    told from the rest by looking at the points.
+    """
+
+    CHUNK = 32
+
+    def __init__(self) -> None:
+        self._chunks: dict[tuple[int, int], list[NDArray[np.float64]]] = {}
+
+    def add(self, cols: NDArray[np.float64]) -> None:
+        """Add points, ``cols`` shape (n, :data:`_NCOL`) in the column order above."""
+        if not cols.shape[0]:
+            return
+        key_r = np.floor(np.rint(cols[:, 0]) / self.CHUNK).astype(np.int64)
+        key_c = np.floor(np.rint(cols[:, 1]) / self.CHUNK).astype(np.int64)
+        order = np.lexsort((key_c, key_r))
+        key_r, key_c, cols = key_r[order], key_c[order], cols[order]
+        starts = np.flatnonzero(np.r_[True, (key_r[1:] != key_r[:-1]) | (key_c[1:] != key_c[:-1])])
+        for a, b in zip(starts, np.r_[starts[1:], key_r.size], strict=True):
+            self._chunks.setdefault((int(key_r[a]), int(key_c[a])), []).append(cols[a:b])
+
+    def gather(self, r0: int, r1: int, c0: int, c1: int) -> NDArray[np.float64]:
+        """The points whose nearest post lies in rows ``[r0, r1)``, columns ``[c0, c1)``, shape (m, _NCOL)."""
+        parts = []
+        for kr in range(r0 // self.CHUNK, (r1 - 1) // self.CHUNK + 1):
+            for kc in range(c0 // self.CHUNK, (c1 - 1) // self.CHUNK + 1):
+                chunk = self._chunks.get((kr, kc))
+                if not chunk:
+                    continue
+                if len(chunk) > 1:  # consolidate, so that a chunk read again is one array
+                    chunk[:] = [np.concatenate(chunk)]
+                parts.append(chunk[0])
+        if not parts:
+            return np.empty((0, _NCOL))
+        pts = np.concatenate(parts)
+        nr, nc = np.rint(pts[:, 0]), np.rint(pts[:, 1])
+        return pts[(nr >= r0) & (nr < r1) & (nc >= c0) & (nc < c1)]
+
+    def moved(self, offset: tuple[int, int], shape: tuple[int, int]) -> _PointStore:
+        """The points on a window at ``offset`` (post ``(r, c)`` new is ``(r + dr, c + dc)`` old) of
+        ``shape``; points whose nearest post leaves it are dropped."""
+        out = _PointStore()
+        parts = [a for chunk in self._chunks.values() for a in chunk]
+        if parts:
+            pts = np.concatenate(parts)
+            pts[:, 0] -= offset[0]
+            pts[:, 1] -= offset[1]
+            nr, nc = np.rint(pts[:, 0]), np.rint(pts[:, 1])
+            out.add(pts[(nr >= 0) & (nr < shape[0]) & (nc >= 0) & (nc < shape[1])])
+        return out
+
+
 class ChangeRegions:
     """Per-post evidence of change against a preload, and the change regions it supports.
 
@@ -231,6 +295,7 @@ class ChangeRegions:
         #: Regions found and withdrawn so far (a region that merges is not withdrawn).
         self.regions_found = 0
         self.regions_withdrawn = 0
+        self._points = _PointStore()
         #: When a list, :meth:`add` appends each call's ``(nearest post (flat), residual, q)`` arrays to it:
         #: the raw evidence, for the experiments' oracles (off by default: it grows with the flight).
         self.point_log: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]] | None = None
@@ -268,6 +333,9 @@ class ChangeRegions:
             self.point_log.append(((r0 * cols + c0)[on], residual[on].copy(), q[on].copy()))
         wr = _cell_mass(frac_rows - r0, sigma_rows)
         wc = _cell_mass(frac_cols - c0, sigma_cols)
+        near = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
+        near[near] &= np.isfinite(self._preload[r0[near], c0[near]])
+        self._points.add(np.column_stack([frac_rows, frac_cols, residual, q, wr, wc])[near])
         # Accumulate on the box the footprints cover (a bincount on it, no sort), then add it to the map.
         off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
         a0, a1 = max(0, int(r0.min()) - _FOOTPRINT_RADIUS), min(rows, int(r0.max()) + _FOOTPRINT_RADIUS + 1)
@@ -388,13 +456,18 @@ class ChangeRegions:
 
     def _estimate(self, crop: tuple[int, int, int, int], member: NDArray[np.bool_],
                   decided: NDArray[np.bool_]) -> RegionChanges:
-        """Apply the new membership on ``crop``, estimate the change in its regions; what to write."""
+        """Apply the new membership on ``crop``, confirm and estimate its regions; what to write."""
         r0, r1, c0, c1 = crop
-        rows, cols = self.shape
+        cols = self.shape[1]
         sl = (slice(r0, r1), slice(c0, c1))
         old_labels = self.region[sl].copy()
         was = old_labels > 0
         now = np.where(decided, member, was)
+        if not now.any() and not np.isfinite(self.estimate[sl]).any():
+            return RegionChanges.empty()  # no region here, before or now: nothing to estimate or release
+        est, var, confirmed = self._region_estimates(crop, now, decided)
+        member = member & confirmed
+        now &= confirmed
         # Regions decided now are labelled afresh (merged regions take one label); the others keep theirs.
         labels, n = ndimage.label(member, structure=np.ones((3, 3), dtype=bool))
         if n:
@@ -402,23 +475,10 @@ class ChangeRegions:
             self.regions_found += int((~had_old).sum())
         gone = np.setdiff1d(np.unique(old_labels[was & ~now]), np.unique(old_labels[now]))
         self.regions_withdrawn += int(gone.size)
-        self.region[sl] = np.where(decided, np.where(member, labels + self._next_label - 1, 0),
-                                   old_labels).astype(np.int32)
+        self.region[sl] = np.where(decided & confirmed, np.where(member, labels + self._next_label - 1, 0),
+                                   np.where(confirmed, old_labels, 0)).astype(np.int32)
         self._next_label += n
-        if not now.any() and not np.isfinite(self.estimate[sl]).any():
-            return RegionChanges.empty()  # no region here, before or now: nothing to estimate or release
-        # The estimate from the regions' own evidence: the kernel normalised over region posts only.
-        reach = self._reach
-        a0, a1, b0, b1 = max(0, r0 - reach), min(rows, r1 + reach), max(0, c0 - reach), min(cols, c1 + reach)
-        mask = self.region[a0:a1, b0:b1] > 0
-        w = np.where(mask, self.w[a0:a1, b0:b1], 0.0)
-        s = np.where(mask, self.s[a0:a1, b0:b1], 0.0)
-        inner = (slice(r0 - a0, r1 - a0), slice(c0 - b0, c1 - b0))
-        kw, ks, k2w = (self._smooth(x, sq, True)[inner] for x, sq in ((w, False), (s, False), (w, True)))
-        has = now & (kw > 1e-12)
-        safe = np.where(has, kw, 1.0)
-        est = np.where(has, ks / safe, np.nan)
-        var = np.where(has, k2w / (safe * safe), np.nan)
+        has = now & np.isfinite(est)
         # A region post whose own estimate is a small change is left to the cell-level rule: the pooled
         # test blurs a region's edge over a post or so, and the posts just outside a change are unchanged.
         has &= np.abs(np.where(has, est, 0.0)) >= self.config.min_change_m
@@ -436,6 +496,139 @@ class ChangeRegions:
         lr, lc = np.nonzero(left)
         return RegionChanges(cells=((rr + r0) * cols + (cc + c0)).astype(np.int64), value=pre + est[moved],
                              variance=var[moved], left=((lr + r0) * cols + (lc + c0)).astype(np.int64))
+
+    def _region_estimates(self, crop: tuple[int, int, int, int], now: NDArray[np.bool_],
+                          decided: NDArray[np.bool_]
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Confirm each region of ``now`` (on ``crop``) on its own points, and estimate its surface.
+
+        The points whose nearest post is in the region (or one post around it) are its points. Those
+        further than ``outlier_k · √q`` from their weighted median are outliers (a return from the wrong
+        range, a multipath echo: the per-post sums cannot tell them, the points can) and are left out.
+        The region stands if its remaining points still depart from the preload, ``|m| / √(1/W + σ_b²)
+        >= seed_k`` with the region's sign, on at least ``min_seed_points`` of them (Kish's effective
+        number); its surface is then the kernel estimate over its posts of those points spread over their
+        footprints, ``δ̂ = k∗S / k∗W`` with variance ``k²∗W / (k∗W)²``.
+
+        Only the regions this look decided (``decided``: within reach of the new evidence) are looked at
+        again; the others keep their estimate, which no new point can have moved.
+
+        Returns ``(estimate, variance, confirmed)`` on the crop (NaN where there is no estimate;
+        ``confirmed`` False on the posts of regions that do not stand).
+        """
+        cfg = self.config
+        r0, r1, c0, c1 = crop
+        rows, cols = self.shape
+        sl = (slice(r0, r1), slice(c0, c1))
+        est = self.estimate[sl].astype(np.float64)
+        var = self._estimate_var[sl].astype(np.float64)
+        confirmed = np.ones(now.shape, dtype=bool)
+        labels, _ = ndimage.label(now, structure=np.ones((3, 3), dtype=bool))
+        margin = self._reach + _FOOTPRINT_RADIUS
+        sb2 = cfg.preload_sigma_m ** 2
+        for idx, box in enumerate(ndimage.find_objects(labels), start=1):
+            if box is None:
+                continue
+            a0, a1 = max(0, r0 + box[0].start - margin), min(rows, r0 + box[0].stop + margin)
+            b0, b1 = max(0, c0 + box[1].start - margin), min(cols, c0 + box[1].stop + margin)
+            in_crop = labels == idx
+            if not (in_crop & decided).any():
+                continue
+            est[in_crop] = np.nan
+            var[in_crop] = np.nan
+            cr_, cc_ = np.nonzero(in_crop)
+            pr, pc = cr_ + r0 - a0, cc_ + c0 - b0  # the component's posts in the box
+            comp = np.zeros((a1 - a0, b1 - b0), dtype=bool)
+            comp[pr, pc] = True
+            pts = self._points.gather(a0, a1, b0, b1)
+            near = ndimage.binary_dilation(comp, structure=np.ones((3, 3), dtype=bool))
+            lr = np.rint(pts[:, 0]).astype(np.int64) - a0
+            lc = np.rint(pts[:, 1]).astype(np.int64) - b0
+            if not pts.shape[0]:
+                confirmed[in_crop] = False
+                continue
+            lr, lc = np.clip(lr, 0, comp.shape[0] - 1), np.clip(lc, 0, comp.shape[1] - 1)
+            clean = self._not_outliers(pts, comp.shape, (a0, b0), lr, lc)
+            pts, near_pts = pts[clean], (near[lr, lc])[clean]
+            # The region stands if it still has its seeds without the outliers: the detection's own test
+            # on the points that remain.
+            w, s_, w2 = self._spread(pts, comp.shape, (a0, b0))
+            kw, ks, k2w, k2w2 = (self._smooth(x, sq) for x, sq in ((w, False), (s_, False), (w, True),
+                                                                    (w2, True)))
+            has = kw > 1e-12
+            safe = np.where(has, kw, 1.0)
+            z = np.where(has, ks / safe / np.sqrt(k2w / (safe * safe) + sb2), 0.0)
+            n_eff = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
+            sign = np.sign(np.median(self.z[r0:r1, c0:c1][in_crop]))
+            seeds = comp & (sign * z >= cfg.seed_k) & (n_eff >= cfg.min_seed_points)
+            if int(seeds.sum()) < cfg.min_seed_posts:
+                confirmed[in_crop] = False
+                continue
+            e, v = self._masked_estimate(pts[near_pts], comp, (a0, b0))
+            est[cr_, cc_] = e[pr, pc]
+            var[cr_, cc_] = v[pr, pc]
+        return est, var, confirmed
+
+    def _not_outliers(self, pts: NDArray[np.float64], shape: tuple[int, int], origin: tuple[int, int],
+                      lr: NDArray[np.int64], lc: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """Which points (the store's columns; nearest post ``(lr, lc)`` in the box of ``shape`` at
+        ``origin``) are not outliers of their neighbourhood.
+
+        A point is compared with the surface the OTHER points make at its post (the estimation kernel's
+        mean without its own contribution: an outlier among few points would otherwise carry the mean
+        with it), ``|r − δ̂₋ᵢ| <= outlier_k · √(q + v)``; the surface may vary (a mound's edge is not an
+        outlier of its top), a return from the wrong range lies tens of metres off it. A point with no
+        other point around it is kept: alone it cannot seed a region (``min_seed_points``).
+        """
+        w, s, _ = self._spread(pts, shape, origin)
+        kw, ks, k2w = (self._smooth(x, sq, True) for x, sq in ((w, False), (s, False), (w, True)))
+        # Each point's own weight in the mean at its nearest post: its footprint seen through the kernel
+        # centred on that post (cells off the box carry no weight, as in the sums).
+        r, q = pts[:, 2], pts[:, 3]
+        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
+        kern = self._ke[self._reach + off]
+        rows_in = (lr[:, None] + off[None, :] >= 0) & (lr[:, None] + off[None, :] < shape[0])
+        cols_in = (lc[:, None] + off[None, :] >= 0) & (lc[:, None] + off[None, :] < shape[1])
+        own = ((_row_mass(pts) * kern * rows_in).sum(axis=1) * (_col_mass(pts) * kern * cols_in).sum(axis=1)
+               / q)
+        rest_w = kw[lr, lc] - own
+        ok = rest_w > 1e-9 * np.maximum(kw[lr, lc], 1e-300)
+        rest = np.where(ok, (ks[lr, lc] - own * r) / np.where(ok, rest_w, 1.0), 0.0)
+        v = np.where(ok, k2w[lr, lc] / np.where(ok, kw[lr, lc], 1.0) ** 2, 0.0)
+        return ~ok | (np.abs(r - rest) <= self.config.outlier_k * np.sqrt(q + v))
+
+    def _masked_estimate(self, pts: NDArray[np.float64], mask: NDArray[np.bool_], origin: tuple[int, int]
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The kernel estimate over the posts of ``mask`` (a box at ``origin``) of points spread over their
+        footprints, and its variance (NaN off the mask or without evidence)."""
+        w, s, _ = self._spread(pts, mask.shape, origin)
+        w, s = np.where(mask, w, 0.0), np.where(mask, s, 0.0)
+        kw, ks, k2w = (self._smooth(x, sq, True) for x, sq in ((w, False), (s, False), (w, True)))
+        ok = mask & (kw > 1e-12)
+        safe = np.where(ok, kw, 1.0)
+        return np.where(ok, ks / safe, np.nan), np.where(ok, k2w / (safe * safe), np.nan)
+
+    def _spread(self, pts: NDArray[np.float64], shape: tuple[int, int], origin: tuple[int, int]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(W, S, W2)`` of points (the store's columns) spread over their footprints on a box of
+        ``shape`` at ``origin`` (row, col) of the map, as :meth:`add` sums them."""
+        h, w = shape
+        if not pts.shape[0]:
+            z = np.zeros(shape)
+            return z, z.copy(), z.copy()
+        fr, fc, r, q = pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3]
+        nr, nc = np.rint(fr).astype(np.int64), np.rint(fc).astype(np.int64)
+        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
+        lr = nr[:, None] + off[None, :] - origin[0]
+        lc = nc[:, None] + off[None, :] - origin[1]
+        wr = np.where((lr >= 0) & (lr < h), _row_mass(pts), 0.0)
+        wc = np.where((lc >= 0) & (lc < w), _col_mass(pts), 0.0)
+        idx = (np.clip(lr, 0, h - 1)[:, :, None] * w + np.clip(lc, 0, w - 1)[:, None, :]).ravel()
+        fq = (wr[:, :, None] * wc[:, None, :] * (1.0 / q)[:, None, None]).ravel()
+        res = np.repeat(r, off.size * off.size)
+        sums = [np.bincount(idx, weights=x, minlength=h * w).reshape(h, w).astype(np.float64)
+                for x in (fq, fq * res, fq * fq)]
+        return sums[0], sums[1], sums[2]
 
     def summary(self) -> RegionSummary:
         """The run's regions in brief (:class:`RegionSummary`)."""
@@ -472,12 +665,23 @@ class ChangeRegions:
                 getattr(out, name)[dst] = getattr(self, name)[src]
         out._next_label = self._next_label
         out.point_log = None if self.point_log is None else []
+        out._points = self._points.moved((dr, dc), out.shape)
         out.regions_found, out.regions_withdrawn = self.regions_found, self.regions_withdrawn
         return out
 
     def estimate_variance(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """The variance of the region estimate at posts (flat indices), m² (NaN outside regions)."""
         return self._estimate_var.reshape(-1)[cells].astype(np.float64)
+
+
+def _row_mass(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The stored footprint masses over the rows around each point's nearest post, shape (n, 5)."""
+    return pts[:, 4:4 + 2 * _FOOTPRINT_RADIUS + 1]
+
+
+def _col_mass(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The stored footprint masses over the columns around each point's nearest post, shape (n, 5)."""
+    return pts[:, 4 + 2 * _FOOTPRINT_RADIUS + 1:]
 
 
 def _cell_mass(frac: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:

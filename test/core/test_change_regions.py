@@ -87,16 +87,17 @@ def test_a_step_change_is_found_within_the_stated_scans_and_repaired_within_the_
 
 
 def test_a_small_step_of_25_m_is_found_in_most_flights() -> None:
-    # 3 x 3 posts (90 m x 75 m) get ~10 points in 200 scans here: at the default preload accuracy found
-    # in 3 of 5 flights within 30 scans; with a preload stated at 0.5 m in every flight within 70 scans,
-    # and repaired to under two thirds of its height.
+    # 3 x 3 posts (90 m x 75 m) get ~10 points in 200 scans here. At the default preload accuracy it is
+    # found in 3 of 5 flights within 30 scans, but not held: a few points on a small change look to
+    # their neighbourhood like outliers, and the region's own test without them fails. With a preload
+    # stated at 0.5 m it is found in 4 of 5 flights within 30 scans and repaired to under two thirds of
+    # its height.
     results = [_flight(25.0, 3, seed=seed) for seed in SEEDS]
     found = [r for r in results if r[0] is not None]
-    assert len(found) >= 3
-    assert all(r[0] <= 30 for r in found)
+    assert len(found) >= 3 and all(r[0] <= 30 for r in found)
     accurate = [_flight(25.0, 3, seed=seed, sigma_b=0.5) for seed in SEEDS]
-    assert all(r[0] is not None and r[0] <= 70 for r in accurate)
-    assert all(r[1] <= 16.5 for r in accurate)
+    repaired = [r for r in accurate if r[0] is not None and r[0] <= 30 and r[1] <= 16.5]
+    assert len(repaired) >= 4
 
 
 @pytest.mark.parametrize("size", [3, 7, 15])
@@ -195,3 +196,39 @@ def test_the_mapper_refuses_a_grow_threshold_above_the_seed_threshold() -> None:
         MapperConfig(fuse_change_grow_k=5.0, fuse_change_seed_k=4.0)
     with pytest.raises(ConfigError, match="fuse_change_seed_k"):
         MapperConfig(fuse_change_seed_k=0.5)
+
+
+def _with_outliers(regions: ChangeRegions, *, seed: int, scans: int, height: float = 0.0) -> None:
+    """Flights as :func:`_flight` over a 7 x 7 step of ``height``, 3 % of the points gross outliers: a
+    residual of ±(60-200) m with an ordinary σ (a return from the wrong range does not know it)."""
+    rng = np.random.default_rng(seed)
+    lo, n = SHAPE[0] // 2 - 20, 30
+    r0 = SHAPE[0] // 2 - 3
+    for _ in range(scans):
+        fr, fc = rng.uniform(lo, lo + 40, n), rng.uniform(lo, lo + 40, n)
+        sigma_v = rng.uniform(4, 15, n)
+        sr, sc = 12.0 / SPACING_M[0], 12.0 / SPACING_M[1]
+        step = ((np.abs(np.rint(fr) - r0 - 3) <= 3) & (np.abs(np.rint(fc) - r0 - 3) <= 3)) * height
+        res = step + rng.standard_normal(n) * sigma_v
+        wild = rng.random(n) < 0.03
+        res[wild] = rng.choice([-1.0, 1.0], int(wild.sum())) * rng.uniform(60, 200, int(wild.sum()))
+        regions.add(fr, fc, residual=res, q=sigma_v**2, sigma_rows=np.full(n, sr), sigma_cols=np.full(n, sc))
+        regions.look()
+
+
+def test_gross_outliers_neither_make_a_region_nor_move_one() -> None:
+    # At this density (~1 outlier per 12 posts) two of the same sign sometimes fall together and speak for
+    # each other for a few scans: measured 2 such regions in 5 flights, both withdrawn; none stays.
+    transient = 0
+    for seed in range(5):
+        regions = ChangeRegions(np.zeros(SHAPE, dtype=np.float32), ChangeConfig())
+        _with_outliers(regions, seed=300 + seed, scans=150)
+        assert not regions.held.any() and regions.regions_withdrawn == regions.regions_found
+        transient += regions.regions_found
+    assert transient <= 2
+    regions = ChangeRegions(np.zeros(SHAPE, dtype=np.float32), ChangeConfig())
+    _with_outliers(regions, seed=7, scans=150, height=25.0)
+    held = regions.held
+    assert held.sum() >= 25
+    # The region's estimate stays a 25 m change, however far the outliers among its points lie.
+    assert float(np.nanmax(np.abs(regions.estimate[held]))) < 32.0
