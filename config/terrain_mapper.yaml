@@ -51,6 +51,8 @@
     mapper.fuse_change_grow_k: 3.0  # fuse change regions: a region holds the connected posts at this many standard deviations around its seeds (<= fuse_change_seed_k); allowed [1, 100]
     mapper.fuse_change_min_posts: 3  # fuse change regions: posts at fuse_change_seed_k a region needs; allowed [1, 10000]
     mapper.fuse_change_min_points: 3.0  # fuse change regions: a seed post's pooled residual must rest on at least this many points (effective number); allowed [1, 10000]
+    mapper.fuse_change_min_local_points: 1.0  # fuse change regions: a post is tested only with at least this many points within about one kernel sigma of it (one point on the post counts 1); allowed [0, 1000]
+    mapper.fuse_change_outlier_k: 4.0  # fuse change regions: a region's point further than this many sigma from the surface its neighbours make is an outlier; allowed [1, 100]
     mapper.fuse_change_estimate_kernel_posts: 1.0  # fuse change regions: sigma of the kernel that estimates the changed surface in a region, posts; allowed [0.3, 10]
     mapper.fuse_change_min_m: 2.0  # fuse change regions: a region post is written only where its estimated change is at least this, metres; allowed [0, 1000]
     mapper.fuse_slope_correction: true  # fuse: move each point's height to its post along the preloaded map's local slope (needs a fractional cell lookup); allowed true or false

@@ -33,7 +33,12 @@ Regions. Posts with ``|z| >= grow_k`` are candidates; 8-connected candidates of 
 a component is a change region when at least ``min_seed_posts`` of its posts reach ``|z| >= seed_k`` on
 the evidence of at least ``min_seed_points`` points (Kish's effective number): a single point 4σ off,
 spread over the posts of its footprint, would otherwise seed a region by itself (measured: 1 in 10
-simulated flights over a noisy preload).
+simulated flights over a noisy preload). Only posts with points near them are tested
+(``min_local_points``): the normalised kernel would lend a post far from every point the full weight of
+the nearest ones, and a region would spread over ground nobody saw. A region must then stand on its own
+points: a point further than ``outlier_k`` σ from the surface the other points make at its post is an
+outlier (a return from the wrong range, multipath) and is left out, and the region's seeds must survive
+without it.
 Regions are re-decided from all the evidence whenever new evidence reaches them, so they grow, merge and
 firm up as scans come in, and a region whose pooled residual later evidence pulls back under the
 thresholds is withdrawn.
@@ -50,10 +55,13 @@ over an exact and over a noisy preload) no region appears; at ``seed_k`` = 4 two
 the noisy preload, which is why the default is 4.5. The measured rate on the radar's own flights is
 printed by ``terrain-mapping experiment changes``.
 
-The changed surface. Inside a region the change is re-estimated from the region's evidence alone, by the
-same kernel normalised over the region's posts (edges are not pulled towards the unchanged ground around
-them): ``δ̂ₚ = (k∗(S·1_R)) / (k∗(W·1_R))`` with variance ``(k²∗(W·1_R)) / (k∗(W·1_R))²``, and the map
-there is ``P + δ̂`` with that variance.
+The changed surface. Inside a region the change is re-estimated from the region's own points (those
+whose nearest post is in it or next to it, outliers left out), by a kernel of ``estimate_kernel_posts``
+normalised over the region's posts (edges are not pulled towards the unchanged ground around them):
+``δ̂ₚ = (k∗(S·1_R)) / (k∗(W·1_R))`` with variance ``(k²∗(W·1_R)) / (k∗(W·1_R))²``, and the map there is
+``P + δ̂`` with that variance. What the estimate cannot undo is the radar's horizontal error and the
+posts' own size: a change smears over about a post beyond its footprint, and the posts there, which did
+not change at their centres, take part of it.
 
 Cost. Per scan, the points are spread (25 weights each) and the kernel, the labelling and the region
 estimate run on the box the scan touched, widened by the kernel's reach and by the extent of the regions
@@ -104,6 +112,11 @@ class ChangeConfig:
         A seed post's pooled residual must rest on at least this many points (Kish's effective number
         ``(Σ wᵢ)² / Σ wᵢ²`` of the kernel-weighted points): one wild point, spread over the posts of its
         footprint, would otherwise seed a region on its own.
+    min_local_points : float
+        A post is tested only where at least this many points fell within about one kernel σ of it
+        (kernel-weighted, one point on the post counting 1): the normalised kernel would otherwise lend
+        a post far from any point that point's full weight, and a region would spread over unobserved
+        ground.
     preload_sigma_m : float
         1-σ of the preload's error that pooling does not average away, metres.
     estimate_kernel_posts : float
@@ -124,10 +137,11 @@ class ChangeConfig:
     grow_k: float = 3.0
     min_seed_posts: int = 3
     min_seed_points: float = 3.0
+    min_local_points: float = 1.0
     preload_sigma_m: float = 2.0
     estimate_kernel_posts: float = 1.0
     min_change_m: float = 2.0
-    outlier_k: float = 3.0
+    outlier_k: float = 4.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.grow_k <= self.seed_k:
@@ -270,6 +284,7 @@ class ChangeRegions:
         self.w = np.zeros(shape)
         self.s = np.zeros(shape)
         self.w2 = np.zeros(shape)
+        self.count = np.zeros(shape)
         self.n_eff = np.zeros(shape, dtype=np.float32)
         self.z = np.zeros(shape, dtype=np.float32)
         self.offset = np.zeros(shape, dtype=np.float32)
@@ -288,6 +303,7 @@ class ChangeRegions:
         k1 /= k1.sum()
         self._k1 = k1
         self._k1_sq = k1 * k1
+        self._k_peak = float(k1[self._reach] ** 2)  # the 2-D normalised kernel at its centre
         he = self.config.estimate_kernel_posts
         ke = np.exp(-0.5 * (x / he) ** 2)
         ke /= ke.sum()
@@ -356,6 +372,8 @@ class ChangeRegions:
         self.w[box] += np.where(valid, np.bincount(idx, weights=fq, minlength=h * w).reshape(h, w), 0.0)
         self.s[box] += np.where(valid, np.bincount(idx, weights=fq * res, minlength=h * w).reshape(h, w), 0.0)
         self.w2[box] += np.where(valid, np.bincount(idx, weights=fq * fq, minlength=h * w).reshape(h, w), 0.0)
+        f = (wr[:, :, None] * wc[:, None, :]).ravel()
+        self.count[box] += np.where(valid, np.bincount(idx, weights=f, minlength=h * w).reshape(h, w), 0.0)
         r_lo, r_hi, c_lo, c_hi = a0, a1 - 1, b0, b1 - 1
         if self._dirty is None:
             self._dirty = [r_lo, r_hi, c_lo, c_hi]
@@ -393,10 +411,13 @@ class ChangeRegions:
         reach = self._reach
         a0, a1, b0, b1 = max(0, r0 - reach), min(rows, r1 + reach), max(0, c0 - reach), min(cols, c1 + reach)
         w, s, w2 = self.w[a0:a1, b0:b1], self.s[a0:a1, b0:b1], self.w2[a0:a1, b0:b1]
-        kw, ks, k2w, k2w2 = (self._smooth(x, sq) for x, sq in ((w, False), (s, False), (w, True), (w2, True)))
+        inputs = ((w, False), (s, False), (w, True), (w2, True), (self.count[a0:a1, b0:b1], False))
         inner = (slice(r0 - a0, r1 - a0), slice(c0 - b0, c1 - b0))
-        kw, ks, k2w, k2w2 = kw[inner], ks[inner], k2w[inner], k2w2[inner]
-        has = kw > 1e-12
+        kw, ks, k2w, k2w2, kc = (self._smooth(x, sq)[inner] for x, sq in inputs)
+        # A post speaks only where points fell near it: the normalised kernel would otherwise lend a post
+        # three posts from the nearest point that point's full weight. ``kc / k(0)`` counts the points
+        # within about one kernel σ (one point on the post: 1; two posts away: 0.4 each).
+        has = (kw > 1e-12) & (kc >= self.config.min_local_points * self._k_peak)
         safe = np.where(has, kw, 1.0)
         m = np.where(has, ks / safe, 0.0)
         v_r = np.where(has, k2w / (safe * safe), np.inf)
@@ -576,7 +597,7 @@ class ChangeRegions:
 
         A point is compared with the surface the OTHER points make at its post (the estimation kernel's
         mean without its own contribution: an outlier among few points would otherwise carry the mean
-        with it), ``|r − δ̂₋ᵢ| <= outlier_k · √(q + v)``; the surface may vary (a mound's edge is not an
+        with it), ``|r − δ̂₋ᵢ| <= outlier_k · √(q + v + σ_b²)``; the surface may vary (a mound's edge is not an
         outlier of its top), a return from the wrong range lies tens of metres off it. A point with no
         other point around it is kept: alone it cannot seed a region (``min_seed_points``).
         """
@@ -595,7 +616,10 @@ class ChangeRegions:
         ok = rest_w > 1e-9 * np.maximum(kw[lr, lc], 1e-300)
         rest = np.where(ok, (ks[lr, lc] - own * r) / np.where(ok, rest_w, 1.0), 0.0)
         v = np.where(ok, k2w[lr, lc] / np.where(ok, kw[lr, lc], 1.0) ** 2, 0.0)
-        return ~ok | (np.abs(r - rest) <= self.config.outlier_k * np.sqrt(q + v))
+        # The preload's own error where the point fell (between posts it is the bilinear surface's) is in
+        # every residual and differs from point to point: it belongs in the spread a point may have.
+        sb2 = self.config.preload_sigma_m ** 2
+        return ~ok | (np.abs(r - rest) <= self.config.outlier_k * np.sqrt(q + v + sb2))
 
     def _masked_estimate(self, pts: NDArray[np.float64], mask: NDArray[np.bool_], origin: tuple[int, int]
                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -661,7 +685,8 @@ class ChangeRegions:
         if a0 < a1 and b0 < b1:
             dst = (slice(a0, a1), slice(b0, b1))
             src = (slice(a0 + dr, a1 + dr), slice(b0 + dc, b1 + dc))
-            for name in ("w", "s", "w2", "n_eff", "z", "offset", "region", "estimate", "_estimate_var"):
+            for name in ("w", "s", "w2", "count", "n_eff", "z", "offset", "region", "estimate",
+                         "_estimate_var"):
                 getattr(out, name)[dst] = getattr(self, name)[src]
         out._next_label = self._next_label
         out.point_log = None if self.point_log is None else []

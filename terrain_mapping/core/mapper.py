@@ -141,6 +141,12 @@ class MapperConfig:
     fuse_change_min_points: float = param(3.0, "fuse change regions: a seed post's pooled residual must rest "
                                           "on at least this many points (effective number)", low=1.0,
                                           high=10000.0)
+    fuse_change_min_local_points: float = param(
+        1.0, "fuse change regions: a post is tested only with at least this many points within about one "
+        "kernel sigma of it (one point on the post counts 1)", low=0.0, high=1000.0)
+    fuse_change_outlier_k: float = param(4.0, "fuse change regions: a region's point further than this many "
+                                         "sigma from the surface its neighbours make is an outlier",
+                                         low=1.0, high=100.0)
     fuse_change_estimate_kernel_posts: float = param(
         1.0, "fuse change regions: sigma of the kernel that estimates the changed surface in a region, posts",
         low=0.3, high=10.0)
@@ -168,6 +174,8 @@ class MapperConfig:
         return ChangeConfig(kernel_posts=self.fuse_change_kernel_posts, seed_k=self.fuse_change_seed_k,
                             grow_k=self.fuse_change_grow_k, min_seed_posts=self.fuse_change_min_posts,
                             min_seed_points=self.fuse_change_min_points,
+                            min_local_points=self.fuse_change_min_local_points,
+                            outlier_k=self.fuse_change_outlier_k,
                             preload_sigma_m=self.prior_sigma_m,
                             estimate_kernel_posts=self.fuse_change_estimate_kernel_posts,
                             min_change_m=self.fuse_change_min_m)
