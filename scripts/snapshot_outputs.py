@@ -1,4 +1,4 @@
-"""Run the demo (seeds 0 and 1) and the four experiments, and write their outputs minus run times.
+"""Run the demo (seeds 0 and 1) and every experiment, and write their outputs minus run times.
 
     python scripts/snapshot_outputs.py OUT_DIR
 
@@ -16,8 +16,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from terrain_mapping.experiments import EXPERIMENTS  # one list of the experiments
+
 TIME_WORDS = ("wall", "runtime", "processing_ms", "elapsed")
-EXPERIMENTS = ("table5", "table6", "table7", "table9")
 
 
 def _timing(name: str) -> bool:

@@ -51,6 +51,11 @@ from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.ros import topics
 
 if TYPE_CHECKING:  # the commands import the application lazily, so --help stays fast
+    from collections.abc import Mapping
+
+    import numpy as np
+    from numpy.typing import NDArray
+
     from terrain_mapping.app.closed_loop import World
     from terrain_mapping.app.foxglove_live import LiveView
     from terrain_mapping.app.run_record import RunRecord
@@ -120,15 +125,21 @@ def _print_summary(
 
 
 def _write_outputs_with_progress(
-    out: Path, scenario: Scenario, *, world: World, record: RunRecord, extra: dict[str, Any]
+    out: Path, scenario: Scenario, *, world: World, record: RunRecord, extra: dict[str, Any],
+    change_layers: Mapping[str, NDArray[np.floating]] | None = None,
 ) -> dict[str, Any]:
-    """``write_run_outputs`` (app.run_report) with a progress bar through the scoring, maps and figures."""
+    """``write_run_outputs`` (app.run_report) with a progress bar through the scoring, maps and figures.
+
+    ``change_layers`` None: those of ``world.mapper`` (the mapper that ran the scans: the pure loop, a
+    one-process graph, a replay)."""
     from terrain_mapping.app.run_report import REPORT_STEPS, write_run_outputs
 
     bar = ProgressBar(f"report in {out}", REPORT_STEPS)
     try:
         return write_run_outputs(out, scenario, terrain=world.terrain, record=record, extra=extra,
-                                 progress=bar)
+                                 progress=bar,
+                                 change_layers=world.mapper.change_layers() if change_layers is None
+                                 else change_layers)
     finally:
         bar.close()
 
@@ -205,6 +216,7 @@ def _run(
     t0 = time.monotonic()
     info: dict[str, Any] = {"layout": "no ROS" if no_ros else ("processes" if processes else "one process")}
     stopped_by = None
+    bag_dir: Path | None = None
     try:
         if no_ros:
             record = run_closed_loop(scenario, world, progress=bar)
@@ -214,7 +226,7 @@ def _run(
 
             run = run_graph(scenario, out, processes=processes, world=world, progress=bar, domain_id=domain,
                             live=live)
-            record, wall = run.record, run.wall_s
+            record, wall, bag_dir = run.record, run.wall_s, run.bag_dir
             info.update(
                 bag=str(run.bag_dir),
                 message_counts=run.message_counts,
@@ -242,7 +254,16 @@ def _run(
     # What the run skipped (bad messages, by topic and reason) and where the flight left the map.
     info["messages_skipped"] = dict(record.skipped)
     info["flight_leaves_map_at_scan"] = world.off_map_scan
-    metrics = _write_outputs_with_progress(out, scenario, world=world, record=record, extra=info)
+    changes = None  # the world's mapper ran the scans (no ROS, or the graph in this process)
+    if processes and bag_dir is not None:
+        # The mapper ran in its own process: its change layers as it published them, from the bag.
+        from terrain_mapping.app.run_record import change_layers_from_bag
+
+        frame = world.grid.frame
+        changes = change_layers_from_bag(bag_dir, world.grid.shape, namespace=scenario.namespace,
+                                         map_origin_deg=(frame.lat0_deg, frame.lon0_deg))
+    metrics = _write_outputs_with_progress(out, scenario, world=world, record=record, extra=info,
+                                           change_layers=changes)
     sim_s = len(record.scans) * scenario.radar.scan_period_s
     _print_summary(metrics, out, wall_s=wall, sim_s=sim_s)
     return metrics, stopped_by, (record, world)
@@ -374,7 +395,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 #: The experiments' names (``terrain_mapping.experiments.EXPERIMENTS``, which a test keeps equal): spelled
 #: out here so that ``--help`` does not import the experiments.
-EXPERIMENT_NAMES = ("table5", "table6", "table7", "table9", "fuse")
+EXPERIMENT_NAMES = ("table5", "table6", "table7", "table9", "fuse", "changes")
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
@@ -537,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_play)
 
     p = sub.add_parser(
-        "experiment", help="the paper's experiments table5, table6, table7, table9; and fuse (ours)"
+        "experiment", help="the paper's experiments table5, table6, table7, table9; and fuse, changes (ours)"
     )
     p.add_argument("name", choices=EXPERIMENT_NAMES)
     p.add_argument("--out", required=True, help="output directory")

@@ -106,6 +106,9 @@ def test_replay_with_an_override_reruns_the_recorded_scans(run_dir, tmp_path):
     assert yaml.safe_load((out / "scenario.yaml").read_text())["mapper"]["update_rule"] == "fuse"
     assert metrics["update_rule"] == "fuse" and metrics_of(run_dir)["update_rule"] == "replace"
     assert (out / "map_after.tif").is_file()
+    # the replayed fuse mapper's change regions (as `demo` writes in replay_fuse/); the replace run's none
+    assert (out / "figures" / "change_regions.png").stat().st_size > 1000
+    assert not (run_dir / "figures" / "change_regions.png").exists()
 
 
 @pytest.fixture

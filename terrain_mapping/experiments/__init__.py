@@ -1,7 +1,8 @@
 """The paper's experiments (DESIGN §9: ``terrain-mapping experiment NAME --out DIR``), ROS-free.
 
 ``table5`` (with Figs. 7–10), ``table6``, ``table7`` (with Table 8 and Fig. 11) and ``table9`` (with
-Fig. 12) and ``fuse`` (ours: no harm to an accurate map, :mod:`terrain_mapping.experiments.fuse`) run the
+Fig. 12), ``fuse`` (ours: no harm to an accurate map, :mod:`terrain_mapping.experiments.fuse`) and
+``changes`` (ours: repairing the terrain that changed, :mod:`terrain_mapping.experiments.changes`) run the
 pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
 and write each table as CSV and Markdown beside the paper's numbers, extended with the truth columns of
 metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all
@@ -23,7 +24,7 @@ __all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
 
 log = logging.getLogger(__name__)
 
-EXPERIMENTS: tuple[str, ...] = ("table5", "table6", "table7", "table9", "fuse")
+EXPERIMENTS: tuple[str, ...] = ("table5", "table6", "table7", "table9", "fuse", "changes")
 
 
 def run_experiment(
@@ -40,7 +41,7 @@ def run_experiment(
     Parameters
     ----------
     name : str
-        ``table5``, ``table6``, ``table7``, ``table9`` or ``fuse``.
+        ``table5``, ``table6``, ``table7``, ``table9``, ``fuse`` or ``changes``.
     out_dir : str or Path
         Output directory (created).
     scans : int, optional
@@ -62,9 +63,10 @@ def run_experiment(
         raise TerrainMappingError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise TerrainMappingError(f"--workers {workers!r}: need a whole number >= 1")
-    from terrain_mapping.experiments import fuse, table5, table6, table7, table9
+    from terrain_mapping.experiments import changes, fuse, table5, table6, table7, table9
 
     runners = {
+        "changes": changes.run_changes,
         "fuse": fuse.run_fuse,
         "table5": table5.run_table5,
         "table6": table6.run_table6,

@@ -46,13 +46,15 @@ def fuse_prose(s: Summary, claim: Claims) -> str:
           f"{resets:.1e} per cell")
     rep_before = {t: _m(by[(t, "outdated", _BEFORE)], "changed_rmse_after_m") for t in terrains}
     rep_stated = {t: _m(by[(t, "outdated", _STATED)], "changed_rmse_after_m") for t in terrains}
-    lag = max(rep_stated[t] - rep_before[t] for t in terrains)
-    claim(lag > 0, "the stated model repairs the changes less than the rule before it",
-          f"up to {lag:+.2f} m of changed-cell RMSE")
+    gain = max(rep_stated[t] - rep_before[t] for t in terrains)
+    claim(gain < 0, "with its change regions the stated model repairs the changes better than the rule "
+          "before it, on every terrain", f"changed-cell RMSE at worst {gain:+.2f} m against the rule before")
     un_stated = worst("outdated", _STATED, "unchanged_rmse_after_m")
     un_before = min(_m(by[(t, "outdated", _BEFORE)], "unchanged_rmse_after_m") for t in terrains)
-    claim(un_stated < un_before, "on outdated maps the stated model keeps the unchanged cells better",
-          f"worst stated {un_stated:.2f} m, best before {un_before:.2f} m")
+    un_before_worst = worst("outdated", _BEFORE, "unchanged_rmse_after_m")
+    claim(un_stated < un_before_worst, "on outdated maps the stated model keeps the unchanged cells no "
+          "worse than the rule before it did at its worst",
+          f"worst stated {un_stated:.2f} m, before {un_before:.2f}–{un_before_worst:.2f} m")
     paper_false = min(_m(by[(t, "exact", _PAPER)], "false_update_rate") for t in terrains)
     jb = "Jacksboro (rough)"
     return " ".join([
@@ -72,11 +74,10 @@ def fuse_prose(s: Summary, claim: Claims) -> str:
         f"The gate set apart at most {100 * gate:.3f} % of the points of exact maps (design 0.27 % under "
         f"the model: the radar's real errors are smaller than the stated σ_post), and the change test "
         f"reset at most {resets:.2g} of the observed cells (design ≤ 1e-3).",
-        "*The price.* The changes are repaired less completely than before: changed-cell RMSE up to "
-        f"{lag:+.2f} m worse (Jacksboro {rep_stated[jb]:.2f} m against {rep_before[jb]:.2f} m). A point's "
-        "σ at its post now includes the slope term, so a 15 m block seen through 17 m of horizontal error "
-        "needs more points to clear the 4σ test, and its cells' radar mean itself reaches only part of the "
-        "block's height (the block is two cells wide). In exchange the unchanged cells of the outdated maps "
-        f"end at {un_stated:.2f} m at worst instead of {un_before:.2f} m at best, and the maximum error is "
-        f"about halved.",
+        "*The changes.* With its change regions (pooled evidence, the `changes` experiment below) the "
+        "rule repairs the changes better than the rule before it on every terrain, by at least "
+        f"{-gain:.2f} m of changed-cell RMSE (Jacksboro {rep_stated[jb]:.2f} m against "
+        f"{rep_before[jb]:.2f} m); the unchanged cells of the outdated maps end at {un_stated:.2f} m at "
+        f"worst (the rule before it: {un_before:.2f}–{un_before_worst:.2f} m), the regions' edges taking "
+        "part of the change next to them.",
     ])

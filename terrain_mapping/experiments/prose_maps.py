@@ -189,9 +189,10 @@ def table9_prose(s: Summary, claim: Claims) -> str:
         f"and disagree with the map, keeps them out: maximum change {_m(of, 'max_change_m'):.1f} m, mean "
         f"{_m(of, 'mean_change_m'):.2f} m."
     )
-    claim(_m(tf, "rmse_after_m") < _m(tf, "rmse_before_m") and _m(tf, "false_update_rate") < 0.01,
-          "with exact points fuse improves the map and makes no false updates",
-          f"RMSE {_m(tf, 'rmse_before_m'):.2f} → {_m(tf, 'rmse_after_m'):.2f} m")
+    claim(_m(tf, "rmse_after_m") < _m(tf, "rmse_before_m") and _m(tf, "false_update_rate") < 0.05,
+          "with exact points fuse improves the map, with under 5 % false updates",
+          f"RMSE {_m(tf, 'rmse_before_m'):.2f} → {_m(tf, 'rmse_after_m'):.2f} m, false "
+          f"{100 * _m(tf, 'false_update_rate'):.2f} %")
     claim(_m(tg, "rmse_after_m") > _m(tg, "rmse_before_m"), "replace worsens the map with exact points",
           f"RMSE {_m(tg, 'rmse_before_m'):.2f} → {_m(tg, 'rmse_after_m'):.2f} m")
     parts.append(
@@ -200,6 +201,8 @@ def table9_prose(s: Summary, claim: Claims) -> str:
         f"{_m(ta, 'rmse_before_m'):.2f} → {_m(ta, 'rmse_after_m'):.2f} m) while repairing the changes "
         f"({_m(tg, 'changed_rmse_after_m'):.2f} and {_m(ta, 'changed_rmse_after_m'):.2f} m); fuse improves "
         f"the map ({_m(tf, 'rmse_after_m'):.2f} m, {100 * _m(tf, 'false_update_rate'):.2f} % false updates) "
-        f"and repairs the changes to {_m(tf, 'changed_rmse_after_m'):.2f} m."
+        f"and repairs the changes to {_m(tf, 'changed_rmse_after_m'):.2f} m; its false updates are the "
+        "change regions' edges, the posts next to a change whose cells the change partly covers (a 30 m "
+        "post stands for its centre; the points in its cell hit the block beside it)."
     )
     return " ".join(parts)

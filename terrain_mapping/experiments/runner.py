@@ -35,6 +35,7 @@ from terrain_mapping.app.metrics import compute_metrics, write_metrics
 from terrain_mapping.app.progress import ProgressBar
 from terrain_mapping.app.run_record import RunRecord
 from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, scenario_from_mapping
+from terrain_mapping.core.change_regions import RegionSummary
 from terrain_mapping.core.fuse import FuseEvidence
 from terrain_mapping.domain.errors import ScenarioError
 from terrain_mapping.experiments.tables import Table
@@ -134,6 +135,8 @@ class RunOutcome:
     wall_s: float
     fuse_evidence: FuseEvidence | None = None
     observer: Any = None
+    #: The mapper's change regions at the end, in brief (None without them).
+    regions: RegionSummary | None = None
 
     def values(self) -> dict[str, Any]:
         """metrics.json plus ``distinct_cells`` (cells updated at least once), the mean radar points per scan
@@ -160,6 +163,7 @@ class CaseRun:
     wall_s: float
     fuse_evidence: FuseEvidence | None
     observer: Observer | None
+    regions: RegionSummary | None = None
 
 
 def run_case_loop(
@@ -168,10 +172,14 @@ def run_case_loop(
     """Run ``scenario`` on ``terrain`` in the closed loop (a fresh world), calling ``observe`` per scan.
 
     ``observe(world, scan_index)`` is called after each scan's mapper step (the loop's progress hook),
-    while ``world.mapper`` still holds that scan's window and ``last_nested``.
+    while ``world.mapper`` still holds that scan's window and ``last_nested``; an observer with a
+    ``start(world)`` method has it called once before the first scan.
     """
     world = build_world(scenario, terrain)
     hook = None
+    start = getattr(observe, "start", None)
+    if callable(start):
+        start(world)
     if observe is not None:
 
         def hook(done: int, _total: int) -> None:
@@ -180,7 +188,9 @@ def run_case_loop(
     t0 = time.perf_counter()
     record = run_closed_loop(scenario, world, progress=hook)
     wall = time.perf_counter() - t0
-    return CaseRun(record=record, wall_s=wall, fuse_evidence=world.mapper.map.fuse_evidence, observer=observe)
+    regions = world.mapper.change_regions
+    return CaseRun(record=record, wall_s=wall, fuse_evidence=world.mapper.map.fuse_evidence, observer=observe,
+                   regions=regions.summary() if regions is not None else None)
 
 
 def run_case_on_worker(scenario: Scenario, observe: Observer | None = None) -> CaseRun:
@@ -297,6 +307,7 @@ class Runner:
         return RunOutcome(
             label=label, scenario=scenario, record=case.record, metrics=metrics, terrain=terrain,
             wall_s=case.wall_s, fuse_evidence=case.fuse_evidence, observer=case.observer,
+            regions=case.regions,
         )
 
     def submit_case(

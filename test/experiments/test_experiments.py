@@ -262,3 +262,27 @@ def test_an_experiment_refuses_a_worker_count_below_one(tmp_path: Path) -> None:
     with pytest.raises(TerrainMappingError, match="--workers 0: need a whole number >= 1"):
         run_experiment("table6", tmp_path / "t6", scans=SCANS, seeds=(0,), show_progress=False, workers=0)
     assert not (tmp_path / "t6").exists()
+
+
+def test_the_changes_experiment_sets_the_rules_beside_both_oracles_and_counts_false_regions(
+        outputs: Path) -> None:
+    summary = check_outputs(outputs, "changes", ("changes", "changes_no_change"), ())
+    rows = read_csv(outputs / "changes" / "changes.csv")
+    assert {(r["preload"], r["rule"]) for r in rows} == {
+        (p, rule) for p in ("exact", "noisy")
+        for rule in ("replace (paper)", "fuse, no regions", "fuse (change regions)")}
+    assert len(rows) == 24
+    for r in rows:
+        assert number(r, "changed_rmse_before_m_mean") > 5.0
+        if r["rule"] == "fuse (change regions)":  # the oracles run on the points of these flights
+            assert number(r, "per_post_oracle_m_mean") > 0.0 and number(r, "footprint_oracle_m_mean") > 0.0
+        else:
+            assert r["per_post_oracle_m_mean"] == ""
+    # The noisy preload is the exact one plus its error: the changed posts' stale error differs.
+    by = {(r["terrain"], r["preload"], r["rule"]): r for r in rows}
+    jb = "Jacksboro (rough)"
+    assert (number(by[(jb, "noisy", "replace (paper)")], "changed_rmse_before_m_mean")
+            != number(by[(jb, "exact", "replace (paper)")], "changed_rmse_before_m_mean"))
+    h0 = read_csv(outputs / "changes" / "changes_no_change.csv")
+    assert len(h0) == 8 and sum(int(r["flights"]) for r in h0) == summary["meta"]["no_change_flights"] == 8
+    assert summary["meta"]["false_regions"] == sum(int(r["false_regions"]) for r in h0)
