@@ -219,15 +219,15 @@ class _PointStore:
         """Add points, ``cols`` shape (n, :data:`_NCOL`) in the column order above."""
         if not cols.shape[0]:
             return
-        key_r = np.floor(np.rint(cols[:, 0]) / self.CHUNK).astype(np.int64)
-        key_c = np.floor(np.rint(cols[:, 1]) / self.CHUNK).astype(np.int64)
+        key_r = np.floor(_nearest(cols[:, 0]) / self.CHUNK).astype(np.int64)
+        key_c = np.floor(_nearest(cols[:, 1]) / self.CHUNK).astype(np.int64)
         order = np.lexsort((key_c, key_r))
         key_r, key_c, cols = key_r[order], key_c[order], cols[order]
         starts = np.flatnonzero(np.r_[True, (key_r[1:] != key_r[:-1]) | (key_c[1:] != key_c[:-1])])
         for a, b in zip(starts, np.r_[starts[1:], key_r.size], strict=True):
             self._chunks.setdefault((int(key_r[a]), int(key_c[a])), []).append(cols[a:b])
 
-    def gather(self, r0: int, r1: int, c0: int, c1: int) -> NDArray[np.float64]:
+    def gather(self, r0: int, r1: int, *, c0: int, c1: int) -> NDArray[np.float64]:
         """The points whose nearest post lies in rows ``[r0, r1)``, columns ``[c0, c1)``, shape (m, _NCOL)."""
         parts = []
         for kr in range(r0 // self.CHUNK, (r1 - 1) // self.CHUNK + 1):
@@ -241,7 +241,7 @@ class _PointStore:
         if not parts:
             return np.empty((0, _NCOL))
         pts = np.concatenate(parts)
-        nr, nc = np.rint(pts[:, 0]), np.rint(pts[:, 1])
+        nr, nc = _nearest(pts[:, 0]), _nearest(pts[:, 1])
         return pts[(nr >= r0) & (nr < r1) & (nc >= c0) & (nc < c1)]
 
     def moved(self, offset: tuple[int, int], shape: tuple[int, int]) -> _PointStore:
@@ -253,7 +253,7 @@ class _PointStore:
             pts = np.concatenate(parts)
             pts[:, 0] -= offset[0]
             pts[:, 1] -= offset[1]
-            nr, nc = np.rint(pts[:, 0]), np.rint(pts[:, 1])
+            nr, nc = _nearest(pts[:, 0]), _nearest(pts[:, 1])
             out.add(pts[(nr >= 0) & (nr < shape[0]) & (nc >= 0) & (nc < shape[1])])
         return out
 
@@ -338,20 +338,31 @@ class ChangeRegions:
         sigma_rows, sigma_cols : ndarray, shape (n,)
             1-σ of the point's true position along rows and columns, in posts (0: exactly where reported).
         """
+        finite = (np.isfinite(frac_rows) & np.isfinite(frac_cols) & np.isfinite(residual) & np.isfinite(q)
+                  & (q > 0) & np.isfinite(sigma_rows) & np.isfinite(sigma_cols))
+        if not finite.all():  # the sums would keep a NaN forever
+            frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols = (
+                a[finite] for a in (frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols))
         n = residual.shape[0]
         if n == 0:
             return
         rows, cols = self.shape
-        r0 = np.rint(frac_rows).astype(np.int64)
-        c0 = np.rint(frac_cols).astype(np.int64)
+        r0 = _nearest(frac_rows).astype(np.int64)
+        c0 = _nearest(frac_cols).astype(np.int64)
+        # Points whose nearest post is off the map or has no preload are not kept: the sums, the store
+        # and the box of new evidence all hold the same points.
+        on_map = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
+        on_map[on_map] &= np.isfinite(self._preload[r0[on_map], c0[on_map]])
+        if not on_map.any():
+            return
+        frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols = (
+            a[on_map] for a in (frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols))
+        r0, c0 = r0[on_map], c0[on_map]
         if self.point_log is not None:
-            on = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
-            self.point_log.append(((r0 * cols + c0)[on], residual[on].copy(), q[on].copy()))
+            self.point_log.append((r0 * cols + c0, residual.copy(), q.copy()))
         wr = _cell_mass(frac_rows - r0, sigma_rows)
         wc = _cell_mass(frac_cols - c0, sigma_cols)
-        near = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
-        near[near] &= np.isfinite(self._preload[r0[near], c0[near]])
-        self._points.add(np.column_stack([frac_rows, frac_cols, residual, q, wr, wc])[near])
+        self._points.add(np.column_stack([frac_rows, frac_cols, residual, q, wr, wc]))
         # Accumulate on the box the footprints cover (a bincount on it, no sort), then add it to the map.
         off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
         a0, a1 = max(0, int(r0.min()) - _FOOTPRINT_RADIUS), min(rows, int(r0.max()) + _FOOTPRINT_RADIUS + 1)
@@ -417,7 +428,8 @@ class ChangeRegions:
         # A post speaks only where points fell near it: the normalised kernel would otherwise lend a post
         # three posts from the nearest point that point's full weight. ``kc / k(0)`` counts the points
         # within about one kernel σ (one point on the post: 1; two posts away: 0.4 each).
-        has = (kw > 1e-12) & (kc >= self.config.min_local_points * self._k_peak)
+        has = ((kw > 1e-12) & (kc >= self.config.min_local_points * self._k_peak)
+               & np.isfinite(self._preload[r0:r1, c0:c1]))
         safe = np.where(has, kw, 1.0)
         m = np.where(has, ks / safe, 0.0)
         v_r = np.where(has, k2w / (safe * safe), np.inf)
@@ -471,8 +483,12 @@ class ChangeRegions:
             keep[1:] = reached[1:] & (seeds >= cfg.min_seed_posts)
             member |= keep[labels]
             decided |= reached[labels]
-            edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-            touches |= bool(reached[edge].any())
+            # A component on a crop edge may go on beyond it, unless that edge is the map's own.
+            rows, cols = self.shape
+            edges = [e for e, inner in ((labels[0], r0 > 0), (labels[-1], r1 < rows),
+                                        (labels[:, 0], c0 > 0), (labels[:, -1], c1 < cols)) if inner]
+            if edges:
+                touches |= bool(reached[np.concatenate(edges)].any())
         return member, decided, touches
 
     def _estimate(self, crop: tuple[int, int, int, int], member: NDArray[np.bool_],
@@ -484,13 +500,18 @@ class ChangeRegions:
         old_labels = self.region[sl].copy()
         was = old_labels > 0
         now = np.where(decided, member, was)
-        if not now.any() and not np.isfinite(self.estimate[sl]).any():
+        if not now.any() and not was.any() and not np.isfinite(self.estimate[sl]).any():
             return RegionChanges.empty()  # no region here, before or now: nothing to estimate or release
         est, var, confirmed = self._region_estimates(crop, now, decided)
         member = member & confirmed
         now &= confirmed
-        # Regions decided now are labelled afresh (merged regions take one label); the others keep theirs.
-        labels, n = ndimage.label(member, structure=np.ones((3, 3), dtype=bool))
+        # Regions decided now are labelled afresh (merged regions take one label, each sign its own); the
+        # others keep theirs.
+        z_crop = self.z[r0:r1, c0:c1]
+        eight = np.ones((3, 3), dtype=bool)
+        up, n_up = ndimage.label(member & (z_crop > 0), structure=eight)
+        down, n_down = ndimage.label(member & (z_crop < 0), structure=eight)
+        labels, n = np.where(down > 0, down + n_up, up), n_up + n_down
         if n:
             had_old = ndimage.maximum(was, labels, np.arange(1, n + 1)).astype(bool)
             self.regions_found += int((~had_old).sum())
@@ -544,7 +565,12 @@ class ChangeRegions:
         est = self.estimate[sl].astype(np.float64)
         var = self._estimate_var[sl].astype(np.float64)
         confirmed = np.ones(now.shape, dtype=bool)
-        labels, _ = ndimage.label(now, structure=np.ones((3, 3), dtype=bool))
+        # Each sign apart: a raised patch beside a lowered one is two regions, each confirmed on its own.
+        z_crop = self.z[r0:r1, c0:c1]
+        eight = np.ones((3, 3), dtype=bool)
+        up, n_up = ndimage.label(now & (z_crop > 0), structure=eight)
+        down, _ = ndimage.label(now & (z_crop < 0), structure=eight)
+        labels = np.where(down > 0, down + n_up, up)
         margin = self._reach + _FOOTPRINT_RADIUS
         sb2 = cfg.preload_sigma_m ** 2
         for idx, box in enumerate(ndimage.find_objects(labels), start=1):
@@ -561,15 +587,16 @@ class ChangeRegions:
             pr, pc = cr_ + r0 - a0, cc_ + c0 - b0  # the component's posts in the box
             comp = np.zeros((a1 - a0, b1 - b0), dtype=bool)
             comp[pr, pc] = True
-            pts = self._points.gather(a0, a1, b0, b1)
+            comp &= np.isfinite(self._preload[a0:a1, b0:b1])
+            pts = self._points.gather(a0, a1, c0=b0, c1=b1)
             near = ndimage.binary_dilation(comp, structure=np.ones((3, 3), dtype=bool))
-            lr = np.rint(pts[:, 0]).astype(np.int64) - a0
-            lc = np.rint(pts[:, 1]).astype(np.int64) - b0
+            lr = _nearest(pts[:, 0]).astype(np.int64) - a0
+            lc = _nearest(pts[:, 1]).astype(np.int64) - b0
             if not pts.shape[0]:
                 confirmed[in_crop] = False
                 continue
             lr, lc = np.clip(lr, 0, comp.shape[0] - 1), np.clip(lc, 0, comp.shape[1] - 1)
-            clean = self._not_outliers(pts, comp.shape, (a0, b0), lr, lc)
+            clean = self._not_outliers(pts, comp.shape, (a0, b0), lr=lr, lc=lc)
             pts, near_pts = pts[clean], (near[lr, lc])[clean]
             # The region stands if it still has its seeds without the outliers: the detection's own test
             # on the points that remain.
@@ -578,9 +605,10 @@ class ChangeRegions:
                                                                     (w2, True)))
             has = kw > 1e-12
             safe = np.where(has, kw, 1.0)
-            z = np.where(has, ks / safe / np.sqrt(k2w / (safe * safe) + sb2), 0.0)
+            spread = k2w / (safe * safe) + sb2
+            z = np.where(has & (spread > 0), ks / safe / np.sqrt(np.where(spread > 0, spread, 1.0)), 0.0)
             n_eff = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
-            sign = np.sign(np.median(self.z[r0:r1, c0:c1][in_crop]))
+            sign = 1.0 if idx <= n_up else -1.0
             seeds = comp & (sign * z >= cfg.seed_k) & (n_eff >= cfg.min_seed_points)
             if int(seeds.sum()) < cfg.min_seed_posts:
                 confirmed[in_crop] = False
@@ -590,7 +618,7 @@ class ChangeRegions:
             var[cr_, cc_] = v[pr, pc]
         return est, var, confirmed
 
-    def _not_outliers(self, pts: NDArray[np.float64], shape: tuple[int, int], origin: tuple[int, int],
+    def _not_outliers(self, pts: NDArray[np.float64], shape: tuple[int, int], origin: tuple[int, int], *,
                       lr: NDArray[np.int64], lc: NDArray[np.int64]) -> NDArray[np.bool_]:
         """Which points (the store's columns; nearest post ``(lr, lc)`` in the box of ``shape`` at
         ``origin``) are not outliers of their neighbourhood.
@@ -641,7 +669,7 @@ class ChangeRegions:
             z = np.zeros(shape)
             return z, z.copy(), z.copy()
         fr, fc, r, q = pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3]
-        nr, nc = np.rint(fr).astype(np.int64), np.rint(fc).astype(np.int64)
+        nr, nc = _nearest(fr).astype(np.int64), _nearest(fc).astype(np.int64)
         off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
         lr = nr[:, None] + off[None, :] - origin[0]
         lc = nc[:, None] + off[None, :] - origin[1]
@@ -688,15 +716,35 @@ class ChangeRegions:
             for name in ("w", "s", "w2", "count", "n_eff", "z", "offset", "region", "estimate",
                          "_estimate_var"):
                 getattr(out, name)[dst] = getattr(self, name)[src]
+        out._dirty = out._edge_regions_box()
         out._next_label = self._next_label
         out.point_log = None if self.point_log is None else []
         out._points = self._points.moved((dr, dc), out.shape)
         out.regions_found, out.regions_withdrawn = self.regions_found, self.regions_withdrawn
         return out
 
+    def _edge_regions_box(self) -> list[int] | None:
+        """After a move: the box of the regions within the kernel's reach of the window's edges (their
+        pooled evidence was cut by the new edge), to be re-decided at the next look; None if none."""
+        strip = self._reach + _FOOTPRINT_RADIUS
+        near_edge = np.zeros(self.shape, dtype=bool)
+        near_edge[:strip] = near_edge[-strip:] = True
+        near_edge[:, :strip] = near_edge[:, -strip:] = True
+        touched = np.unique(self.region[near_edge & (self.region > 0)])
+        if not touched.size:
+            return None
+        rr, cc = np.nonzero(np.isin(self.region, touched))
+        return [int(rr.min()), int(rr.max()), int(cc.min()), int(cc.max())]
+
     def estimate_variance(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """The variance of the region estimate at posts (flat indices), m² (NaN outside regions)."""
         return self._estimate_var.reshape(-1)[cells].astype(np.float64)
+
+
+def _nearest(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The nearest post of fractional positions, halves up (``rint`` rounds them to even, and a point at
+    exactly .5 would change its post when the window moves by an odd number of posts)."""
+    return np.floor(np.asarray(x, dtype=np.float64) + 0.5)
 
 
 def _row_mass(pts: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -353,6 +353,9 @@ class ElevationMap:
         cells, value, variance, gam = d.cells, d.value, d.variance, d.gamma
         if regions is not None:
             cells, value, variance, gam = self._with_regions(regions, d)
+            # A cell takes a value and its variance, or neither.
+            ok = np.isfinite(value) & np.isfinite(variance)
+            cells, value, variance, gam = cells[ok], value[ok], variance[ok], gam[ok]
         self.variance.reshape(-1)[cells] = variance.astype(np.float32)
         return self._write(scan_id, cells, new=value, gamma=gam)
 
