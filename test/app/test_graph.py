@@ -266,3 +266,19 @@ def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
     assert counts[bag_topics.RADAR_SCAN] >= counts[bag_topics.MAPPER_STATS]
     metrics = yaml.safe_load((out / "metrics.json").read_text())
     assert 0 < metrics["scans"] <= counts[bag_topics.MAPPER_STATS]
+
+
+def test_lockstep_graph_with_fuse_and_change_regions_gives_the_pure_loops_updates_exactly(
+        scenario, terrain, tmp_path):
+    fuse = scenario.with_overrides(mapper={"update_rule": "fuse"})
+    loop = run_closed_loop(fuse, build_world(fuse, terrain=terrain))
+    run = run_lockstep_graph(fuse, terrain, tmp_path)
+    assert not run.interrupted and run.scans_dropped == 0
+    assert [u.scan_id for u in loop.updates] == [u.scan_id for u in run.record.updates]
+    for a, b in zip(loop.updates, run.record.updates, strict=True):
+        np.testing.assert_array_equal(a.rows, b.rows)
+        np.testing.assert_array_equal(a.cols, b.cols)
+        np.testing.assert_array_equal(a.new, b.new)
+        np.testing.assert_array_equal(np.float32(a.gamma), b.gamma)  # NaN: a change region's write
+    # The run is not trivial: change regions wrote posts (their updates carry no point's gamma).
+    assert any(np.isnan(u.gamma).any() for u in loop.updates)
