@@ -4,7 +4,8 @@ The truth is the preload's own source (no terrain change), the radar's uncertain
 update can only move a cell away from the truth. Bounds (issue "fuse must do no harm"): with the preload
 stated as accurate (``prior_sigma_m: 0.5``), RMSE after ≤ 0.5 m over the observed cells, false-update rate
 ≤ 1 %, maximum error ≤ 5 m; with the default 2 m prior the rule fuses the radar in, so the map takes the
-radar's residual error at that evidence: ≤ 1 m RMSE and ≤ 5 m.
+radar's residual error at that evidence: ≤ 1 m RMSE and ≤ 5 m. With either prior, no change region
+appears (the dense preset: 440 points a scan, the most evidence a false region could gather).
 """
 
 from __future__ import annotations
@@ -32,9 +33,13 @@ def exact(request: pytest.FixtureRequest):
 def test_an_exact_preload_stays_within_its_bounds_under_fuse(exact, prior: float) -> None:
     sc, terrain, truth = exact
     sc = sc.with_overrides(mapper={"prior_sigma_m": prior})
-    record = run_closed_loop(sc, build_world(sc, terrain))
+    world = build_world(sc, terrain)
+    record = run_closed_loop(sc, world)
     m = compute_metrics(record.metrics_input(terrain.preload, truth))
     rmse, false_rate, max_error = BOUNDS[prior]
+    # Nothing changed: the dense radar's 440 points a scan find no change region (and hold none).
+    regions = world.mapper.change_regions
+    assert regions is not None and regions.regions_found == 0 and not regions.held.any()
     assert m["rmse_before_m"] == pytest.approx(0.0, abs=1e-3) and m["total_updates"] > 0
     assert m["rmse_after_m"] <= rmse, m["rmse_after_m"]
     assert m["false_update_rate"] <= false_rate, m["false_update_rate"]
