@@ -44,8 +44,6 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from terrain_mapping.app.progress import ProgressBar
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.ros import topics
@@ -81,30 +79,12 @@ def _config_path(name: str) -> Path:
     return candidate if candidate.is_file() else path
 
 
-def _parse_sets(sets: list[str]) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
-    """``--set section.key=value`` items as (``{section: {key: value}}``, ``{key: value}`` for top-level
-    keys), values parsed as YAML."""
-    sections: dict[str, dict[str, Any]] = {}
-    top: dict[str, Any] = {}
-    for item in sets:
-        if "=" not in item:
-            raise TerrainMappingError(
-                f"--set {item!r}: expected section.key=value, e.g. mapper.update_rule=fuse"
-            )
-        key, value = item.split("=", 1)
-        parsed = yaml.safe_load(value)
-        if "." in key:
-            section, sub = key.split(".", 1)
-            sections.setdefault(section, {})[sub] = parsed
-        else:
-            top[key] = parsed
-    return sections, top
-
-
 def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
-    """Apply ``--set section.key=value`` overrides to a scenario (values parsed as YAML)."""
-    sections, top = _parse_sets(sets)
-    return scenario.with_overrides(**sections, **top) if sections or top else scenario
+    """Apply ``--set KEY=VALUE`` overrides to a scenario (values parsed as YAML; ``app.scenario``'s one
+    meaning of ``--set``, which the sweeps share)."""
+    from terrain_mapping.app.scenario import apply_settings, parse_set_items
+
+    return apply_settings(scenario, parse_set_items(sets)) if sets else scenario
 
 
 def _print_summary(
@@ -414,11 +394,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     from terrain_mapping.domain.config import read_scenario_file
 
     if args.set:
-        data = dict(read_scenario_file(args.sortie))
-        sections, top = _parse_sets(args.set)
-        for section, values in sections.items():
-            data[section] = {**dict(data.get(section) or {}), **values}
-        sortie = sortie_from_mapping({**data, **top}, where=args.sortie)
+        from terrain_mapping.app.scenario import parse_set_items, set_paths
+
+        data = set_paths(read_scenario_file(args.sortie), parse_set_items(args.set))
+        sortie = sortie_from_mapping(data, where=args.sortie)
     else:
         sortie = load_sortie(args.sortie)
     out = check_output_dir(args.out)

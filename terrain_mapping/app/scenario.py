@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -223,3 +223,64 @@ def load_scenario(path: str | Path) -> Scenario:
         The file is missing, is not YAML, or holds an invalid scenario (the message names the key).
     """
     return scenario_from_mapping(read_scenario_file(path), where=str(path))
+
+
+def parse_set_items(items: Sequence[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items as ``{KEY: value}``, each value parsed as YAML (``KEY`` a dotted path:
+    ``mapper.update_rule``, ``flight.start.lat``, or a top-level key such as ``scans``).
+
+    Raises
+    ------
+    ScenarioError
+        An item without ``=``.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ScenarioError(f"--set {item!r}: expected section.key=value, e.g. mapper.update_rule=fuse")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def set_paths(data: Mapping[str, Any], settings: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of the plain document ``data`` with each dotted ``key: value`` of ``settings`` set; a deep
+    path (``flight.start.lat``) replaces one entry of a mapping and keeps the others."""
+    out = copy.deepcopy(dict(data))
+    for key, value in settings.items():
+        out = _deep_set(out, key.split("."), value)
+    return out
+
+
+def _deep_set(base: Any, path: Sequence[str], value: Any) -> dict[str, Any]:
+    """A copy of mapping ``base`` (or a new one) with ``value`` at ``path``."""
+    out = copy.deepcopy(dict(base)) if isinstance(base, Mapping) else {}
+    head, *rest = path
+    out[head] = _deep_set(out.get(head), rest, value) if rest else copy.deepcopy(value)
+    return out
+
+
+def apply_settings(scenario: Scenario, settings: Mapping[str, Any]) -> Scenario:
+    """``scenario`` with ``--set``-style ``key: value`` overrides (values already parsed) applied at once:
+    the one meaning of ``--set`` for the CLI and the sweeps.
+
+    ``section.key`` and top-level keys go through :meth:`Scenario.with_overrides` (a new seed reseeds the
+    sections, a new radar preset brings its pattern); a deeper path (``flight.start.lat``) replaces one
+    entry of a mapping inside the section and keeps its other entries.
+    """
+    resolved = scenario.resolved()
+    sections: dict[str, Any] = {}
+    top: dict[str, Any] = {}
+    for key, value in settings.items():
+        section, _, sub = key.partition(".")
+        if not sub:
+            top[key] = value
+            continue
+        head, _, deeper = sub.partition(".")
+        mine = sections.setdefault(section, {})
+        if deeper:
+            current = mine.get(head, (resolved.get(section) or {}).get(head))
+            mine[head] = _deep_set(current, deeper.split("."), value)
+        else:
+            mine[head] = value
+    return scenario.with_overrides(**sections, **top) if sections or top else scenario

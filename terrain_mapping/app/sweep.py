@@ -53,7 +53,6 @@ mapper, sweep into a new directory. One sweep per directory at a time.
 from __future__ import annotations
 
 import contextlib
-import copy
 import csv
 import hashlib
 import io
@@ -84,7 +83,13 @@ from numpy.typing import NDArray
 from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
 from terrain_mapping.app.closed_loop import build_world, run_closed_loop
 from terrain_mapping.app.metrics import METRICS_KEYS, RUNTIME_KEYS, compute_metrics, write_metrics
-from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, load_scenario, refuse_unknown_keys
+from terrain_mapping.app.scenario import (
+    DEFAULT_CONFIG_DIR,
+    Scenario,
+    apply_settings,
+    load_scenario,
+    refuse_unknown_keys,
+)
 from terrain_mapping.domain.config import read_scenario_file
 from terrain_mapping.domain.errors import ScenarioError, TerrainMappingError
 
@@ -96,7 +101,6 @@ __all__ = [
     "RunTask",
     "SweepResult",
     "SweepSpec",
-    "apply_settings",
     "cached_terrain",
     "default_workers",
     "execute_run",
@@ -299,38 +303,6 @@ def spec_hash(scenario: Scenario) -> str:
     data.pop("name", None)
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _deep_set(base: Any, path: Sequence[str], value: Any) -> dict[str, Any]:
-    """A copy of mapping ``base`` (or a new one) with ``value`` at ``path``."""
-    out = copy.deepcopy(dict(base)) if isinstance(base, Mapping) else {}
-    head, *rest = path
-    out[head] = _deep_set(out.get(head), rest, value) if rest else copy.deepcopy(value)
-    return out
-
-
-def apply_settings(scenario: Scenario, settings: Mapping[str, Any]) -> Scenario:
-    """``scenario`` with --set-style ``key: value`` overrides (values already parsed) applied at once.
-
-    ``section.key`` and top-level keys are what ``--set`` does; a deeper path (``flight.start.lat``)
-    replaces one entry of a mapping inside the section and keeps its other entries.
-    """
-    resolved = scenario.resolved()
-    sections: dict[str, Any] = {}
-    top: dict[str, Any] = {}
-    for key, value in settings.items():
-        section, _, sub = key.partition(".")
-        if not sub:
-            top[key] = value
-            continue
-        head, _, deeper = sub.partition(".")
-        mine = sections.setdefault(section, {})
-        if deeper:
-            current = mine.get(head, (resolved.get(section) or {}).get(head))
-            mine[head] = _deep_set(current, deeper.split("."), value)
-        else:
-            mine[head] = value
-    return scenario.with_overrides(**sections, **top) if sections or top else scenario
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+-]+")

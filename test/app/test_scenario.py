@@ -95,3 +95,21 @@ def test_a_bad_start_time_is_refused_naming_the_key(bad):
     data = yaml.safe_load(SMALL.read_text())
     with pytest.raises(ScenarioError, match="start_time"):
         scenario_from_mapping({**data, "start_time": bad})
+
+
+def test_one_meaning_of_set_for_the_cli_the_sweeps_and_the_sortie_files():
+    from terrain_mapping.app.scenario import apply_settings, parse_set_items, set_paths
+    from terrain_mapping.cli import _apply_sets
+
+    base = load_scenario(DEFAULT_CONFIG_DIR / "demo.yaml")
+    items = ["flight.start.lat=36.23", "mapper.update_rule=fuse", "scans=7"]
+    settings = parse_set_items(items)
+    assert settings == {"flight.start.lat": 36.23, "mapper.update_rule": "fuse", "scans": 7}
+    for sc in (_apply_sets(base, items), apply_settings(base, settings)):
+        # A deep path replaces one entry and keeps the others (the CLI once made it a key "start.lat").
+        assert sc.flight["start"] == {"lat": 36.23, "lon": base.flight["start"]["lon"]}
+        assert sc.mapper.update_rule == "fuse" and sc.scans == 7
+    data = set_paths({"route": {"speed_mps": 250, "altitude_m": 2200}}, {"route.speed_mps": 200, "scans": 3})
+    assert data == {"route": {"speed_mps": 200, "altitude_m": 2200}, "scans": 3}
+    with pytest.raises(ScenarioError, match=r"expected section\.key=value"):
+        parse_set_items(["mapper.update_rule"])
