@@ -19,6 +19,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from terrain_mapping.experiments import EXPERIMENTS
 from terrain_mapping.experiments.claims import Claims, OnFalseClaim, Summary
 from terrain_mapping.experiments.prose_changes import changes_prose
 from terrain_mapping.experiments.prose_fuse import fuse_prose
@@ -29,7 +30,7 @@ from terrain_mapping.experiments.tables import Table
 __all__ = ["DEFAULT_DOC", "write_results_doc"]
 
 DEFAULT_DOC = Path(__file__).resolve().parents[2] / "docs" / "results.md"
-_NAMES = ("table5", "table6", "table7", "table9", "fuse", "changes")
+_NAMES = EXPERIMENTS  # the document follows the registry's order
 #: The radar's scan rate, Hz (``radar.scan_period_s`` 0.25 s): scans → seconds of flight in the intro.
 _SCAN_RATE_HZ = 4.0
 
