@@ -220,11 +220,14 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, *,
             with python_logging_to_rclpy(name) as to_rclpy:
                 try:
                     node = factory()
+                    # Armed as soon as the node exists: from here a signal is only noted. Raised as
+                    # KeyboardInterrupt inside rclpy (the executor's creation, add_node), it could leave a
+                    # lock of rclpy's held for the teardown below to wait on.
+                    stop.arm()
                     to_rclpy.bind(node)
                     log_start(node, interface)
                     executor = SingleThreadedExecutor()
                     executor.add_node(node)
-                    stop.arm()
                     while not stop.requested:
                         executor.spin_once(timeout_sec=0.1)
                 except TerrainMappingError as exc:

@@ -1,0 +1,100 @@
+"""Start a node executable, let it run, send SIGINT, and time how long it takes to end; many times over.
+
+    python scripts/stress_sigint.py [--runs 200] [--exe scan_controller] [--limit-s 5] [--domain 77]
+
+Each run starts ``.venv/bin/<exe>`` on its own ROS domain (``--domain``, LOCALHOST discovery), waits
+until its log says ``running:`` (it is about to spin), waits a random 0 to ``--max-delay-s`` so that the
+signal lands anywhere from the end of its start-up to the spin loop, sends SIGINT and measures the time
+to exit. A run that has not ended within ``--limit-s`` is counted as hung, sent SIGABRT (its threads'
+stacks go to its log) and then SIGKILL, and its log kept under ``--logs``. Prints the exit-time median,
+p99 and max and the hung count; exits 1 if any run hung. Not a test: it takes minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: What each executable needs to start (a preload for the mapper).
+EXTRA_ARGS = {
+    "terrain_mapper": ["--ros-args", "-p", "map.terrain_source:=sample:jacksboro"],
+    "radar_sim": ["--ros-args", "-p", f"sim.scenario_file:={ROOT / 'config' / 'demo.yaml'}"],
+    "scan_controller": [],
+}
+
+
+def one_run(exe: str, *, domain: int, limit_s: float, log_path: Path, rng: random.Random,
+            max_delay_s: float) -> float | None:
+    """Seconds from SIGINT to exit, or None if the node did not end within ``limit_s`` (then killed)."""
+    # PYTHONFAULTHANDLER: a hung node is sent SIGABRT first, which makes Python print every thread's
+    # stack into its log: where it hung.
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "PYTHONFAULTHANDLER": "1"}
+    with log_path.open("w") as log:
+        proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / exe), *EXTRA_ARGS.get(exe, [])], env=env,
+                                stdout=log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if "running:" in log_path.read_text(errors="replace"):
+                break
+            time.sleep(0.05)
+        if proc.poll() is not None:
+            raise RuntimeError(f"{exe} ended before it was signalled (exit {proc.returncode}): {log_path}")
+        time.sleep(rng.uniform(0.0, max_delay_s))
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=limit_s)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            return None
+    return time.monotonic() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--exe", default="scan_controller", choices=sorted(EXTRA_ARGS))
+    ap.add_argument("--limit-s", type=float, default=5.0)
+    ap.add_argument("--domain", type=int, default=77)
+    ap.add_argument("--max-delay-s", type=float, default=0.5,
+                    help="SIGINT lands a uniform 0..this after the node logs that it runs")
+    ap.add_argument("--logs", type=Path, default=ROOT / "out" / "stress_sigint")
+    args = ap.parse_args()
+    args.logs.mkdir(parents=True, exist_ok=True)
+    rng = random.Random(0)
+    times: list[float] = []
+    hung: list[int] = []
+    for i in range(args.runs):
+        log_path = args.logs / f"{args.exe}-{i:03d}.log"
+        t = one_run(args.exe, domain=args.domain, limit_s=args.limit_s, log_path=log_path, rng=rng,
+                    max_delay_s=args.max_delay_s)
+        if t is None:
+            hung.append(i)
+            print(f"run {i}: did not end within {args.limit_s:g} s of SIGINT (log {log_path})", flush=True)
+        else:
+            times.append(t)
+            log_path.unlink()
+    if times:
+        q = sorted(times)
+        p99 = q[min(len(q) - 1, int(0.99 * len(q)))]
+        print(f"{args.exe}: {len(times)} of {args.runs} ended after SIGINT: median "
+              f"{statistics.median(q):.2f} s, p99 {p99:.2f} s, max {q[-1]:.2f} s; {len(hung)} hung")
+    return 1 if hung else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
