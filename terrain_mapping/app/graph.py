@@ -133,16 +133,6 @@ GRAPH_NODES = frozenset({"radar_sim", "terrain_mapper", "scan_controller", RECOR
 #: graph's publishers on this machine to be discovered and replay their history to the recorder.
 LISTEN_FIRST_S = 0.3
 
-#: What every domain-clash message says (:meth:`DomainWatch.message`), so a clash found by counting
-#: messages is told from other failures.
-CLASH_PHRASE = "is shared with another graph"
-
-#: How long a run that found a domain clash keeps its nodes on the domain before it leaves (s), not
-#: spinning, so publishing nothing: the other graph discovers it meanwhile and stops too. Without it the
-#: run that sees the clash first (discovery is not symmetric on a loaded machine) left before the other
-#: saw it, and the other went on unaware.
-CLASH_LINGER_S = 2.0
-
 #: How long a lockstep run waits for the last best-effort messages once the reliable ones are all in (s):
 #: they come with their scan, so a cloud still missing then was lost.
 BEST_EFFORT_GRACE_S = 1.0
@@ -267,7 +257,7 @@ class DomainWatch:
         except Exception:  # the context is already gone: the message still says what happened
             domain = ""
         return (
-            f"ROS domain{domain} {CLASH_PHRASE}: {topic} has {what}; another "
+            f"ROS domain{domain} is shared with another graph: {topic} has {what}; another "
             "terrain-mapping run or ROS node uses this domain. Stop it, or give this run a domain of its own "
             "(set ROS_DOMAIN_ID, or unset it to let terrain-mapping pick a free one)"
         )
@@ -475,7 +465,7 @@ class _Watch:
             )
         problem = self.alive()
         if problem:
-            raise (_DomainClash if CLASH_PHRASE in problem else GraphError)(problem)
+            raise GraphError(problem)
         if time.monotonic() >= self._next_clash:
             self.check_clash()
 
@@ -483,19 +473,7 @@ class _Watch:
         self._next_clash = time.monotonic() + self.CLASH_PERIOD_S
         clash = self.domain.clash()
         if clash:
-            raise _DomainClash(clash)
-
-
-class _DomainClash(GraphError):
-    """Another graph shares this run's domain (a :class:`GraphError`: the run ends with exit code 2)."""
-
-
-def _linger(plan: _Plan, seconds: float) -> None:
-    """Keep the nodes on the domain for ``seconds`` without spinning (discovery runs in the middleware's
-    own threads), unless a stop is requested."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline and not plan.stop.requested:
-        time.sleep(0.05)
+            raise GraphError(clash)
 
 
 def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watch) -> None:
@@ -688,9 +666,6 @@ def _run_in_process(plan: _Plan) -> _Outcome:
         _let_live_view_catch_up(executor, plan, recorder)
     except (_Stopped, ExternalShutdownException):
         pass
-    except _DomainClash:
-        _linger(plan, CLASH_LINGER_S)  # so that the other graph sees the clash too, before this one leaves
-        raise
     finally:
         bag_problem = _close_bag(recorder)
         _teardown_ros(executor, nodes, context)
