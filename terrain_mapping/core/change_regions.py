@@ -271,7 +271,7 @@ class ChangeRegions:
         region is not rewritten whole at every scan for centimetres).
 
     Layers (shape (rows, cols)): :attr:`z` (the pooled residual in standard deviations, 0 without
-    evidence), :attr:`offset` (the pooled residual ``m``, metres), :attr:`region` (region label, 0 =
+    evidence), :attr:`region` (region label, 0 =
     none; labels are renumbered as regions merge, so they name regions within one look only) and
     :attr:`estimate` (the region's estimated change, NaN outside regions).
     """
@@ -287,7 +287,6 @@ class ChangeRegions:
         self.count = np.zeros(shape)
         self.n_eff = np.zeros(shape, dtype=np.float32)
         self.z = np.zeros(shape, dtype=np.float32)
-        self.offset = np.zeros(shape, dtype=np.float32)
         self.region = np.zeros(shape, dtype=np.int32)
         self.estimate = np.full(shape, np.nan, dtype=np.float32)
         self._estimate_var = np.full(shape, np.nan, dtype=np.float32)
@@ -430,16 +429,8 @@ class ChangeRegions:
         # within about one kernel σ (one point on the post: 1; two posts away: 0.4 each).
         has = ((kw > 1e-12) & (kc >= self.config.min_local_points * self._k_peak)
                & np.isfinite(self._preload[r0:r1, c0:c1]))
-        safe = np.where(has, kw, 1.0)
-        m = np.where(has, ks / safe, 0.0)
-        v_r = np.where(has, k2w / (safe * safe), np.inf)
-        sb2 = self.config.preload_sigma_m ** 2
-        z = np.where(has, m / np.sqrt(v_r + sb2), 0.0)
-        self.offset[r0:r1, c0:c1] = m
-        self.z[r0:r1, c0:c1] = z
-        # Kish's effective number of points behind m: one point spread over its footprint counts as
-        # about one, however many posts it touches.
-        self.n_eff[r0:r1, c0:c1] = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
+        self.z[r0:r1, c0:c1], self.n_eff[r0:r1, c0:c1] = _pooled_z(
+            kw, ks, k2w, k2w2=k2w2, has=has, sb2=self.config.preload_sigma_m ** 2)
 
     def _smooth(self, x: NDArray[np.float64], squared: bool, estimate: bool = False) -> NDArray[np.float64]:
         """``x`` convolved with the kernel (``squared``: with the squared kernel); zero beyond the map."""
@@ -603,11 +594,7 @@ class ChangeRegions:
             w, s_, w2 = self._spread(pts, comp.shape, (a0, b0))
             kw, ks, k2w, k2w2 = (self._smooth(x, sq) for x, sq in ((w, False), (s_, False), (w, True),
                                                                     (w2, True)))
-            has = kw > 1e-12
-            safe = np.where(has, kw, 1.0)
-            spread = k2w / (safe * safe) + sb2
-            z = np.where(has & (spread > 0), ks / safe / np.sqrt(np.where(spread > 0, spread, 1.0)), 0.0)
-            n_eff = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
+            z, n_eff = _pooled_z(kw, ks, k2w, k2w2=k2w2, has=kw > 1e-12, sb2=sb2)
             sign = 1.0 if idx <= n_up else -1.0
             seeds = comp & (sign * z >= cfg.seed_k) & (n_eff >= cfg.min_seed_points)
             if int(seeds.sum()) < cfg.min_seed_posts:
@@ -713,7 +700,7 @@ class ChangeRegions:
         if a0 < a1 and b0 < b1:
             dst = (slice(a0, a1), slice(b0, b1))
             src = (slice(a0 + dr, a1 + dr), slice(b0 + dc, b1 + dc))
-            for name in ("w", "s", "w2", "count", "n_eff", "z", "offset", "region", "estimate",
+            for name in ("w", "s", "w2", "count", "n_eff", "z", "region", "estimate",
                          "_estimate_var"):
                 getattr(out, name)[dst] = getattr(self, name)[src]
         out._dirty = out._edge_regions_box()
@@ -739,6 +726,20 @@ class ChangeRegions:
     def estimate_variance(self, cells: NDArray[np.int64]) -> NDArray[np.float64]:
         """The variance of the region estimate at posts (flat indices), m² (NaN outside regions)."""
         return self._estimate_var.reshape(-1)[cells].astype(np.float64)
+
+
+def _pooled_z(kw: NDArray[np.float64], ks: NDArray[np.float64], k2w: NDArray[np.float64], *,
+              k2w2: NDArray[np.float64], has: NDArray[np.bool_], sb2: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The pooled test from the kernel-smoothed sums (``k∗W``, ``k∗S``, ``k²∗W``, ``k²∗W2``): ``z = m /
+    √(v_r + σ_b²)`` where ``has`` (0 elsewhere), and Kish's effective number of points behind ``m`` (one
+    point spread over its footprint counts as about one, however many posts it touches)."""
+    safe = np.where(has, kw, 1.0)
+    spread = k2w / (safe * safe) + sb2
+    ok = has & (spread > 0)
+    z = np.where(ok, ks / safe / np.sqrt(np.where(ok, spread, 1.0)), 0.0)
+    n_eff = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
+    return z, n_eff
 
 
 def _nearest(x: NDArray[np.float64]) -> NDArray[np.float64]:

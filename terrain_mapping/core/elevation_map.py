@@ -365,19 +365,17 @@ class ElevationMap:
 
         Inside a region the region's estimate is written (its γ is NaN: pooled evidence has no single
         point's γ), outside it the cell-level decision; a post that leaves a region gets the cell-level
-        estimate back (:meth:`FuseEvidence.estimate`).
+        estimate back (:meth:`FuseEvidence.estimate`). Non-finite values are left for the caller to drop.
         """
         assert self._evidence is not None
         rc = regions.look()
         outside = ~np.isfinite(regions.estimate.reshape(-1)[d.cells])
         left = np.setdiff1d(rc.left, d.cells[outside])
-        left_value, left_var = self._evidence.estimate(left)
-        ok = np.isfinite(left_value)
-        cells = np.concatenate([d.cells[outside], left[ok], rc.cells])
-        value = np.concatenate([d.value[outside], left_value[ok], rc.value])
-        variance = np.concatenate([d.variance[outside], left_var[ok], rc.variance])
-        gamma = np.concatenate([d.gamma[outside], np.full(int(ok.sum()), np.nan),
-                                np.full(rc.cells.size, np.nan)])
+        left_value, left_var = self._evidence.estimate(left)  # NaN where neither has a value: dropped
+        cells = np.concatenate([d.cells[outside], left, rc.cells])
+        value = np.concatenate([d.value[outside], left_value, rc.value])
+        variance = np.concatenate([d.variance[outside], left_var, rc.variance])
+        gamma = np.concatenate([d.gamma[outside], np.full(left.size + rc.cells.size, np.nan)])
         order = np.argsort(cells, kind="stable")
         return cells[order], value[order], variance[order], gamma[order]
 

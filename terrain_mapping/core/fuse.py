@@ -188,12 +188,9 @@ class FuseEvidence:
         s = self.slots(cells)
         b, vb = self.b[s], self.vb[s]
         have_b = np.isfinite(b)
-        # The cell's estimate before this scan: base fused with the agreeing evidence so far.
         info_b = np.where(have_b, 1.0 / np.where(have_b, vb, 1.0), 0.0)
-        info = info_b + self.w0[s]
-        safe_info = np.where(info > 0, info, 1.0)
-        est = np.where(info > 0, (np.where(have_b, b, 0.0) * info_b + self.s0[s]) / safe_info, np.nan)
-        est_var = np.where(info > 0, 1.0 / np.where(info > 0, info, 1.0), np.inf)
+        # The cell's estimate before this scan: base fused with the agreeing evidence so far.
+        est, est_var = self.estimate(cells)
         # No estimate yet (no preload, no evidence): every point counts as agreeing.
         agree = ~np.isfinite(est[inv]) | (np.abs(z - est[inv]) <= gate_k * np.sqrt(q + est_var[inv]))
         inv_q = 1.0 / q

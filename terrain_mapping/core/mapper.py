@@ -528,7 +528,8 @@ class TerrainMapper:
         if scan.frac_rows is None or scan.frac_cols is None:
             return
         cfg = self.config
-        pre = np.asarray(self._preload, dtype=np.float64)[scan.rows, scan.cols]
+        # Index first: converting the whole preload to float64 would copy the map at every scan.
+        pre = np.asarray(self._preload)[scan.rows, scan.cols].astype(np.float64)
         ok = (np.isfinite(pre) & np.isfinite(z_post) & np.isfinite(sigma_post) & np.isfinite(gamma)
               & (gamma > cfg.fuse_tau_gamma) & (gamma > 0.0))
         if not ok.any():
