@@ -43,9 +43,9 @@ T0 = time.perf_counter()
 def child(scans: int) -> None:
     from scan_controller.policy import make_policy
     from scan_controller.stats_input import controller_input
-    from terrain_mapping.app.closed_loop import build_world
-    from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, load_scenario
     from terrain_mapping.core.warmup import warm_up
+    from terrain_mapping.run.closed_loop import build_world
+    from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR, load_scenario
 
     scenario = load_scenario(DEFAULT_CONFIG_DIR / "demo.yaml")
     world = build_world(scenario)

@@ -43,10 +43,10 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from terrain_mapping.app.closed_loop import build_world, run_closed_loop  # noqa: E402
-from terrain_mapping.app.graph import run_graph  # noqa: E402
-from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, load_scenario  # noqa: E402
+from terrain_mapping.graph.runner import run_graph  # noqa: E402
 from terrain_mapping.ros import topics  # noqa: E402
+from terrain_mapping.run.closed_loop import build_world, run_closed_loop  # noqa: E402
+from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR, load_scenario  # noqa: E402
 
 
 def rss_mb(pid: int, field: str = "VmRSS") -> float | None:

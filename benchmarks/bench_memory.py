@@ -64,8 +64,8 @@ def rss_mb() -> float:
 
 
 def bench_mapper_memory(scans: int) -> None:
-    from terrain_mapping.app.closed_loop import build_world
-    from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, load_scenario
+    from terrain_mapping.run.closed_loop import build_world
+    from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR, load_scenario
 
     scenario = load_scenario(DEFAULT_CONFIG_DIR / "demo.yaml")
     world = build_world(scenario)

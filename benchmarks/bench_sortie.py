@@ -3,7 +3,7 @@
 Prints, in one run:
 
 1. the tiles: six 1° DTED Level 2 tiles (n36..n37, w106..w104) of seamless synthetic rough terrain
-   (:class:`terrain_mapping.domain.synthetic_tiles.WaveTerrain`), made once into ``--tiles``;
+   (:class:`terrain_mapping.tiles.synthetic_tiles.WaveTerrain`), made once into ``--tiles``;
 2. the flight: ``--scans`` scans (14,400 = one hour at 4 Hz, 900 km at 250 m/s) of a lawnmower route
    across the block (four east-west legs 0.5° apart), with a terrain change every ~15 km on the track.
    Its legs run out to 0.1° from the block's edge, so the window reaches past the tiles (missing = no
@@ -42,9 +42,9 @@ import rasterio  # noqa: E402
 import yaml  # noqa: E402
 from pyproj import Geod  # noqa: E402
 
-from terrain_mapping.app.progress import ProgressBar  # noqa: E402
-from terrain_mapping.app.sortie import run_sortie, sortie_from_mapping, write_summary  # noqa: E402
-from terrain_mapping.domain.synthetic_tiles import WaveTerrain, write_dted_tiles  # noqa: E402
+from terrain_mapping.run.progress import ProgressBar  # noqa: E402
+from terrain_mapping.sortie.fly import run_sortie, sortie_from_mapping, write_summary  # noqa: E402
+from terrain_mapping.tiles.synthetic_tiles import WaveTerrain, write_dted_tiles  # noqa: E402
 
 PAPER_S_PER_SCAN = 0.2979  # Lee & Jung 2025, Table 8 (their Python, one scan)
 CELLS = [(s, w) for s in (36, 37) for w in (-106, -105, -104)]
@@ -159,7 +159,7 @@ def check_tiles(result, tiles_in: Path) -> tuple[int, int, int]:  # type: ignore
 def bench_graph(sortie, out: Path, loop) -> dict[str, float]:  # type: ignore[no-untyped-def]
     """The same flight through the lockstep graph in one process: speed, memory, bag, and its map against
     the pure loop's store, post for post."""
-    from terrain_mapping.app.sortie import rss_mb, run_sortie_graph
+    from terrain_mapping.sortie.fly import rss_mb, run_sortie_graph
 
     graph_out = out / "graph"
     rss: list[float] = []

@@ -29,7 +29,7 @@ run with ``sim.publish_clock:=false``; every scan still carries its own stamp.
 
 Every scan says which ``map`` frame it was cast in (``map_origin_*``: the origin of the model's frame),
 so a mapper built on another terrain refuses it instead of updating an unrelated map. A model that moves
-with the aircraft (a sortie's, :class:`terrain_mapping.app.moving_world.FollowingRadar`, injected)
+with the aircraft (a sortie's, :class:`terrain_mapping.sortie.moving_world.FollowingRadar`, injected)
 re-anchors its frame between scans: the scans then say the new origin, and ``earth → map`` is sent again
 on ``/tf_static`` with the first scan in it.
 

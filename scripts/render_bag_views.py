@@ -2,7 +2,7 @@
 
     python scripts/render_bag_views.py out/demo/bag --out out/demo/figures
 
-writes ``grid_map_elevation.png`` and ``tf_tree.png`` (see :mod:`terrain_mapping.app.bag_views`).
+writes ``grid_map_elevation.png`` and ``tf_tree.png`` (see :mod:`terrain_mapping.report.bag_views`).
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from terrain_mapping.app.bag_views import render_bag_views
 from terrain_mapping.domain.errors import TerrainMappingError
+from terrain_mapping.report.bag_views import render_bag_views
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,22 +13,22 @@
 
 ``fly`` flies a long route over a tiled source with a map that moves with the aircraft, in the pure loop
 (no ROS) or with ``--graph`` through the lockstep graph in one process, and writes the refined tiles
-(:mod:`terrain_mapping.app.sortie`).
+(:mod:`terrain_mapping.sortie.fly`).
 
 ``launch`` runs a ROS 2 launch file in the launch YAML format (the same file ``ros2 launch`` runs on a
-ROS 2 install; :mod:`terrain_mapping.app.launch_file` says what it supports), one process per node.
+ROS 2 install; :mod:`terrain_mapping.launch.launch_file` says what it supports), one process per node.
 
 ``--set section.key=value`` overrides one scenario parameter (YAML syntax for the value), e.g.
 ``--set mapper.update_rule=fuse --set radar.uncertainty=false``. ``--foxglove`` serves the run's topics
 live over the Foxglove WebSocket protocol, at 127.0.0.1:8765 unless given HOST:PORT
-(:mod:`terrain_mapping.app.foxglove_live`); a replay serves the scans it feeds, their stats and commands.
+(:mod:`terrain_mapping.graph.foxglove_live`); a replay serves the scans it feeds, their stats and commands.
 
 Exit codes: 0 done; 1 a sweep with failed runs; 2 bad input or a run that could not go on (the message
 names the file, key, parameter, folder or clash); 128 + the signal for a run stopped by a signal — 130
 for SIGINT (Ctrl-C), 143 for SIGTERM, 129 for SIGHUP — with the bag closed and readable. A second
 signal skips writing the report of the interrupted run. Graph runs use ``ROS_DOMAIN_ID`` when it is
 set, and otherwise a domain no other DDS participant on this machine uses
-(:func:`terrain_mapping.app.graph.free_domain_id`).
+(:func:`terrain_mapping.graph.runner.free_domain_id`).
 """
 
 from __future__ import annotations
@@ -44,9 +44,9 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from terrain_mapping.app.progress import ProgressBar
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.ros import topics
+from terrain_mapping.run.progress import ProgressBar
 
 if TYPE_CHECKING:  # the commands import the application lazily, so --help stays fast
     from collections.abc import Mapping
@@ -54,23 +54,23 @@ if TYPE_CHECKING:  # the commands import the application lazily, so --help stays
     import numpy as np
     from numpy.typing import NDArray
 
-    from terrain_mapping.app.closed_loop import World
-    from terrain_mapping.app.foxglove_live import LiveView
-    from terrain_mapping.app.run_record import RunRecord
-    from terrain_mapping.app.scenario import Scenario
+    from terrain_mapping.graph.foxglove_live import LiveView
+    from terrain_mapping.run.closed_loop import World
+    from terrain_mapping.run.run_record import RunRecord
+    from terrain_mapping.run.scenario import Scenario
 
 __all__ = ["main"]
 
 log = logging.getLogger("terrain_mapping.cli")
 
 DEMO_CONFIG = "demo.yaml"
-#: Where ``--foxglove`` given without a value serves (``terrain_mapping.app.foxglove_live.DEFAULT_ADDRESS``,
+#: Where ``--foxglove`` given without a value serves (``terrain_mapping.graph.foxglove_live.DEFAULT_ADDRESS``,
 #: which a test keeps equal): spelled out here so that ``--help`` does not import the SDK.
 FOXGLOVE_DEFAULT = "127.0.0.1:8765"
 
 
 def _config_path(name: str) -> Path:
-    from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR
+    from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR
 
     path = Path(name)
     if path.is_file():
@@ -82,7 +82,7 @@ def _config_path(name: str) -> Path:
 def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
     """Apply ``--set KEY=VALUE`` overrides to a scenario (values parsed as YAML; ``app.scenario``'s one
     meaning of ``--set``, which the sweeps share)."""
-    from terrain_mapping.app.scenario import apply_settings, parse_set_items
+    from terrain_mapping.run.scenario import apply_settings, parse_set_items
 
     return apply_settings(scenario, parse_set_items(sets)) if sets else scenario
 
@@ -90,7 +90,7 @@ def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
 def _print_summary(
     metrics: dict[str, Any], out: Path, *, wall_s: float, sim_s: float, extra: str = ""
 ) -> None:
-    from terrain_mapping.app.report import metrics_glossary, summary_table
+    from terrain_mapping.report.scan_panel import metrics_glossary, summary_table
 
     print()
     print(summary_table(metrics))
@@ -112,7 +112,7 @@ def _write_outputs_with_progress(
 
     ``change_layers`` None: those of ``world.mapper`` (the mapper that ran the scans: the pure loop, a
     one-process graph, a replay)."""
-    from terrain_mapping.app.run_report import REPORT_STEPS, write_run_outputs
+    from terrain_mapping.report.run_report import REPORT_STEPS, write_run_outputs
 
     bar = ProgressBar(f"report in {out}", REPORT_STEPS)
     try:
@@ -151,7 +151,7 @@ def _ros_domain_id() -> int | None:
     """The user's ``ROS_DOMAIN_ID`` (None: rcl reads it), or else a domain free on this machine."""
     if os.environ.get("ROS_DOMAIN_ID", "").strip():
         return None
-    from terrain_mapping.app.graph import free_domain_id
+    from terrain_mapping.graph.runner import free_domain_id
 
     domain = free_domain_id()
     print(f"ROS domain {domain} (free on this machine; set ROS_DOMAIN_ID to choose one)")
@@ -168,7 +168,7 @@ def _live_view(address: str | None, namespace: str) -> AbstractContextManager[Li
     address fails before any work (exit 2)."""
     if address is None:
         return nullcontext()
-    from terrain_mapping.app.foxglove_live import LiveView
+    from terrain_mapping.graph.foxglove_live import LiveView
 
     view = LiveView(address, namespace=namespace)
     print(f"Foxglove live view at {view.url} (in Foxglove: Open connection → Foxglove WebSocket)")
@@ -179,8 +179,8 @@ def _run(
     scenario: Scenario, out: Path, *, processes: bool, no_ros: bool, live: LiveView | None = None
 ) -> RunResult:
     """Run ``scenario`` and write its outputs; returns (metrics, the stopping signal, (record, world))."""
-    from terrain_mapping.app.closed_loop import build_world, run_closed_loop
-    from terrain_mapping.app.run_report import check_output_dir
+    from terrain_mapping.report.run_report import check_output_dir
+    from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 
     check_output_dir(out)
     domain = None if no_ros else _ros_domain_id()
@@ -202,7 +202,7 @@ def _run(
             record = run_closed_loop(scenario, world, progress=bar)
             wall = time.monotonic() - t0
         else:
-            from terrain_mapping.app.graph import run_graph
+            from terrain_mapping.graph.runner import run_graph
 
             run = run_graph(scenario, out, processes=processes, world=world, progress=bar, domain_id=domain,
                             live=live)
@@ -237,7 +237,7 @@ def _run(
     changes = None  # the world's mapper ran the scans (no ROS, or the graph in this process)
     if processes and bag_dir is not None:
         # The mapper ran in its own process: its change layers as it published them, from the bag.
-        from terrain_mapping.app.run_record import change_layers_from_bag
+        from terrain_mapping.run.run_record import change_layers_from_bag
 
         frame = world.grid.frame
         changes = change_layers_from_bag(bag_dir, world.grid.shape, namespace=scenario.namespace,
@@ -250,11 +250,11 @@ def _run(
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.closed_loop import build_world
-    from terrain_mapping.app.replay import replay_bag
-    from terrain_mapping.app.report import summary_table
-    from terrain_mapping.app.run_report import write_rule_comparison
-    from terrain_mapping.app.scenario import load_scenario
+    from terrain_mapping.report.run_report import write_rule_comparison
+    from terrain_mapping.report.scan_panel import summary_table
+    from terrain_mapping.run.closed_loop import build_world
+    from terrain_mapping.run.replay import replay_bag
+    from terrain_mapping.run.scenario import load_scenario
 
     scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
     out = Path(args.out)
@@ -290,7 +290,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.scenario import load_scenario
+    from terrain_mapping.run.scenario import load_scenario
 
     if args.foxglove is not None and args.no_ros:
         raise TerrainMappingError("--foxglove serves the ROS graph's topics; --no-ros runs none (drop one)")
@@ -303,11 +303,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.closed_loop import build_world
-    from terrain_mapping.app.replay import replay_bag, scenario_from_bag
-    from terrain_mapping.app.run_report import check_output_dir
-    from terrain_mapping.app.scenario import load_scenario
+    from terrain_mapping.report.run_report import check_output_dir
     from terrain_mapping.ros.bag_types import reading_around_damage
+    from terrain_mapping.run.closed_loop import build_world
+    from terrain_mapping.run.replay import replay_bag, scenario_from_bag
+    from terrain_mapping.run.scenario import load_scenario
 
     bag = Path(args.bag)
     scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
@@ -346,7 +346,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from terrain_mapping.app.player import BagPlayer
+    from terrain_mapping.graph.player import BagPlayer
 
     context = Context()
     # ROS_DOMAIN_ID as rcl reads it: a player must reach the user's graph, not a free domain of its own.
@@ -379,8 +379,8 @@ EXPERIMENT_NAMES = ("table5", "table6", "table7", "table9", "fuse", "changes")
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.run_report import check_output_dir
     from terrain_mapping.experiments import run_experiment
+    from terrain_mapping.report.run_report import check_output_dir
 
     run_experiment(args.name, check_output_dir(args.out), workers=args.workers)
     return 0
@@ -389,12 +389,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 def _cmd_fly(args: argparse.Namespace) -> int:
     import json
 
-    from terrain_mapping.app.run_report import check_output_dir
-    from terrain_mapping.app.sortie import load_sortie, run_sortie, sortie_from_mapping, write_summary
     from terrain_mapping.domain.config import read_scenario_file
+    from terrain_mapping.report.run_report import check_output_dir
+    from terrain_mapping.sortie.fly import load_sortie, run_sortie, sortie_from_mapping, write_summary
 
     if args.set:
-        from terrain_mapping.app.scenario import parse_set_items, set_paths
+        from terrain_mapping.run.scenario import parse_set_items, set_paths
 
         data = set_paths(read_scenario_file(args.sortie), parse_set_items(args.set))
         sortie = sortie_from_mapping(data, where=args.sortie)
@@ -403,7 +403,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out)
     bar = ProgressBar("scans", sortie.scans)
     if args.graph:
-        from terrain_mapping.app.sortie import run_sortie_graph
+        from terrain_mapping.sortie.fly import run_sortie_graph
 
         ran = run_sortie_graph(sortie, out, progress=bar)
         bar.close()
@@ -430,13 +430,13 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.sweep import sweep_command
+    from terrain_mapping.sweep.sweep import sweep_command
 
     return sweep_command(args.spec, Path(args.out), workers=args.workers, scheduler=args.scheduler)
 
 
 def _cmd_launch(args: argparse.Namespace) -> int:
-    from terrain_mapping.app.launch_file import declared_args, parse_launch_args, plan_launch
+    from terrain_mapping.launch.launch_file import declared_args, parse_launch_args, plan_launch
 
     if args.show_args:
         for arg in declared_args(args.file):
@@ -449,7 +449,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         for node in plan.nodes:
             print(" ".join(node.argv()))
         return 0
-    from terrain_mapping.app.launcher import run_launch
+    from terrain_mapping.launch.launcher import run_launch
 
     return run_launch(plan)
 

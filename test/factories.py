@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from terrain_mapping.app.scan_log import ScanLog
 from terrain_mapping.core.scan_stats import ScanStats
+from terrain_mapping.run.scan_log import ScanLog
 
 _DEFAULTS: dict[str, Any] = dict(
     points_raw=100, points_filtered=90, points_window=900, k_global=3, k_final=3, nested_tried=False,

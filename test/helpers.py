@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.graph import GraphRun, run_graph
-from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.core.scan_stats import ScanStats
+from terrain_mapping.graph.runner import GraphRun, run_graph
+from terrain_mapping.run.closed_loop import build_world
+from terrain_mapping.run.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL = REPO / "config" / "test_small.yaml"

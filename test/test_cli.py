@@ -13,8 +13,8 @@ import pytest
 import rasterio
 import yaml
 
-from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.cli import main
+from terrain_mapping.run.scenario import load_scenario
 
 from . import bag_topics
 from .helpers import REPO, SMALL

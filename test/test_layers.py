@@ -1,8 +1,9 @@
 """The house rules, checked on the code itself: floors import only downwards, contracts have one home.
 
-Floors, from the bottom: ``terrain_mapping.domain`` < ``terrain_mapping.core`` < ``terrain_mapping.ros`` <
+Floors, from the bottom: ``terrain_mapping.domain`` < ``.tiles`` < ``.core`` < ``.ros`` <
 (``terrain_mapping.nodes``, ``radar_sim``, ``scan_controller``: three rooms on one floor, none importing
-another) < ``terrain_mapping.app`` < ``terrain_mapping.experiments`` < ``terrain_mapping.cli``. A module
+another) < ``.run`` < (``.report``, ``.graph``, ``.launch``, ``.sweep``: four rooms, none importing another)
+< ``.sortie`` < ``.experiments`` < ``terrain_mapping.cli``. A module
 imports only from its own floor or floors below. Every module of the three packages must belong to a
 floor, so a new module cannot slip past the rules.
 
@@ -29,14 +30,20 @@ PACKAGES = ("terrain_mapping", "radar_sim", "scan_controller")
 #: (module prefix, floor, room). Longest prefix wins; one room per package on the shared floor 3.
 FLOORS: tuple[tuple[str, int, str], ...] = (
     ("terrain_mapping.domain", 0, "domain"),
-    ("terrain_mapping.core", 1, "core"),
-    ("terrain_mapping.ros", 2, "ros"),
-    ("terrain_mapping.nodes", 3, "nodes"),
-    ("radar_sim", 3, "radar_sim"),
-    ("scan_controller", 3, "scan_controller"),
-    ("terrain_mapping.app", 4, "app"),
-    ("terrain_mapping.experiments", 5, "experiments"),
-    ("terrain_mapping.cli", 6, "cli"),
+    ("terrain_mapping.tiles", 1, "tiles"),
+    ("terrain_mapping.core", 2, "core"),
+    ("terrain_mapping.ros", 3, "ros"),
+    ("terrain_mapping.nodes", 4, "nodes"),
+    ("radar_sim", 4, "radar_sim"),
+    ("scan_controller", 4, "scan_controller"),
+    ("terrain_mapping.run", 5, "run"),
+    ("terrain_mapping.report", 6, "report"),
+    ("terrain_mapping.graph", 6, "graph"),
+    ("terrain_mapping.launch", 6, "launch"),
+    ("terrain_mapping.sweep", 6, "sweep"),
+    ("terrain_mapping.sortie", 7, "sortie"),
+    ("terrain_mapping.experiments", 8, "experiments"),
+    ("terrain_mapping.cli", 9, "cli"),
 )
 #: The package's own ``__init__`` sits on no floor and may import nothing of the project.
 TOP = "terrain_mapping"
@@ -51,11 +58,11 @@ RCLPY_ALLOWED = (
     "terrain_mapping.nodes.",
     "radar_sim.node",
     "scan_controller.node",
-    "terrain_mapping.app.graph",
-    "terrain_mapping.app.launcher",
-    "terrain_mapping.app.recorder",
-    "terrain_mapping.app.player",
-    "terrain_mapping.app.param_files",
+    "terrain_mapping.graph.runner",
+    "terrain_mapping.launch.launcher",
+    "terrain_mapping.graph.recorder",
+    "terrain_mapping.graph.player",
+    "terrain_mapping.launch.param_files",
     "terrain_mapping.cli",
 )
 
@@ -140,24 +147,24 @@ def test_every_module_belongs_to_a_floor_and_imports_only_its_floor_or_below():
 
 
 def test_the_checker_sees_imports_that_run_up_or_across_and_modules_off_the_floors():
-    known = {"terrain_mapping.core.gmm", "terrain_mapping.app.scenario", "radar_sim.radar",
+    known = {"terrain_mapping.core.gmm", "terrain_mapping.run.scenario", "radar_sim.radar",
              "scan_controller.policy", "terrain_mapping.misc", "terrain_mapping.domain.geo"}
     graph = {
-        "terrain_mapping.core.gmm": {"terrain_mapping.app.scenario", "terrain_mapping.domain.geo"},
+        "terrain_mapping.core.gmm": {"terrain_mapping.run.scenario", "terrain_mapping.domain.geo"},
         "radar_sim.radar": {"scan_controller.policy"},
         "terrain_mapping.misc": set(),
         "terrain_mapping.domain.geo": set(),
     }
     problems = violations(graph, known)
     assert len(problems) == 3, problems
-    assert "core.gmm (floor core) imports terrain_mapping.app.scenario (floor app) above it" in problems[1]
+    assert "core.gmm (floor core) imports terrain_mapping.run.scenario (floor run) above it" in problems[1]
     assert "across the floor" in problems[0] and "belongs to no floor" in problems[2]
 
 
 def test_relative_and_lazy_imports_are_part_of_the_graph():
-    source = "def f():\n    from ..app import graph\n    import radar_sim.node\nfrom . import gmm\n"
+    source = "def f():\n    from ..graph import runner\n    import radar_sim.node\nfrom . import gmm\n"
     found = imports_of("terrain_mapping.core.mapper", source, is_package=False)
-    assert {"terrain_mapping.app.graph", "radar_sim.node", "terrain_mapping.core.gmm"} <= found
+    assert {"terrain_mapping.graph.runner", "radar_sim.node", "terrain_mapping.core.gmm"} <= found
 
 
 # -- topic names ------------------------------------------------------------------------------------
@@ -261,13 +268,13 @@ def ros_free_modules() -> list[str]:
 def test_every_module_but_the_nodes_and_the_graph_runner_imports_without_rclpy():
     modules = ros_free_modules()
     assert {"terrain_mapping.ros.conversions", "terrain_mapping.ros.topics", "terrain_mapping.core.gmm",
-            "radar_sim.radar", "scan_controller.policy", "terrain_mapping.app.closed_loop"} <= set(modules)
+            "radar_sim.radar", "scan_controller.policy", "terrain_mapping.run.closed_loop"} <= set(modules)
     report = _probe(modules)
     offenders = [name for name, has_rclpy in report if has_rclpy]
     assert not offenders, f"{offenders[0]} imports rclpy (only {', '.join(RCLPY_ALLOWED)} may)"
     assert [name for name, _ in report] == modules
 
 
-@pytest.mark.parametrize("module", ["terrain_mapping.app.recorder", "terrain_mapping.nodes.terrain_mapper"])
+@pytest.mark.parametrize("module", ["terrain_mapping.graph.recorder", "terrain_mapping.nodes.terrain_mapper"])
 def test_the_probe_detects_a_module_that_imports_rclpy(module):
     assert _probe([module]) == [[module, True]]

@@ -3,18 +3,19 @@
 The paper draws both for its Case 1 on Gangwon (uncertainty on, |Δz| > 3 m): Fig. 5 the updated DTED
 posts as red dots along the flight path over the terrain, Fig. 6 four per-scan series (radar points and
 updated grids, GMM components, γ_max, azimuth limit). Every run report draws the same two figures
-(:func:`~terrain_mapping.app.map_figures.plot_terrain_updates`,
-:func:`~terrain_mapping.app.report.plot_scan_panel`); this module only feeds them a :class:`RunOutcome`.
+(:func:`~terrain_mapping.report.map_figures.plot_terrain_updates`,
+:func:`~terrain_mapping.report.scan_panel.plot_scan_panel`); this module only feeds them a
+:class:`RunOutcome`.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from terrain_mapping.app.map_figures import plot_terrain_updates
-from terrain_mapping.app.report import plot_scan_panel
-from terrain_mapping.app.run_report import ReportMaps, track_latlon, updated_latlon
 from terrain_mapping.experiments.runner import RunOutcome
+from terrain_mapping.report.map_figures import plot_terrain_updates
+from terrain_mapping.report.run_report import ReportMaps, track_latlon, updated_latlon
+from terrain_mapping.report.scan_panel import plot_scan_panel
 
 __all__ = ["case_figures"]
 

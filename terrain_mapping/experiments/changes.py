@@ -26,13 +26,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.app.closed_loop import World
 from terrain_mapping.core.change_regions import DESIGN_FALSE_REGIONS_PER_FLIGHT
 from terrain_mapping.experiments.change_oracles import footprint_oracle, per_post_oracle
 from terrain_mapping.experiments.fuse import TERRAINS
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import seed_row
 from terrain_mapping.experiments.tables import Table, fmt_pm, fmt_seeds
+from terrain_mapping.run.closed_loop import World
 
 __all__ = ["NO_CHANGE_SEEDS", "NOISY_PRELOAD", "PointLogger", "VARIANTS", "run_changes"]
 

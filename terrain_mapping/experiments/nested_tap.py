@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.app.closed_loop import World
 from terrain_mapping.core.gmm import GaussianMixtureModel
 from terrain_mapping.core.nested import NestedResult
+from terrain_mapping.run.closed_loop import World
 
 __all__ = ["NestedModels", "NestedScan", "NestedTap", "change_stats", "delta_gamma", "window_shape"]
 

@@ -1,6 +1,6 @@
 """Running an experiment: its scenarios, the runs with a cache of built terrains, and writing its result.
 
-An experiment is a set of closed-loop runs (:func:`terrain_mapping.app.closed_loop.run_closed_loop`, the pure
+An experiment is a set of closed-loop runs (:func:`terrain_mapping.run.closed_loop.run_closed_loop`, the pure
 Python loop of the three cores) over the scenarios of ``config/experiments/*.yaml`` with per-case
 overrides, repeated over seeds. Every run writes its ``metrics.json`` (the keys of DESIGN §9) and its
 resolved ``scenario.yaml`` under ``DIR/runs/<label>/``; the experiment writes its tables as CSV and
@@ -30,15 +30,15 @@ import yaml
 from numpy.typing import NDArray
 
 from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain
-from terrain_mapping.app.closed_loop import World, build_world, run_closed_loop
-from terrain_mapping.app.metrics import compute_metrics, write_metrics
-from terrain_mapping.app.progress import ProgressBar
-from terrain_mapping.app.run_record import RunRecord
-from terrain_mapping.app.scenario import DEFAULT_CONFIG_DIR, Scenario, scenario_from_mapping
 from terrain_mapping.core.change_regions import RegionSummary
 from terrain_mapping.core.fuse import FuseEvidence
 from terrain_mapping.domain.errors import ScenarioError
 from terrain_mapping.experiments.tables import Table
+from terrain_mapping.run.closed_loop import World, build_world, run_closed_loop
+from terrain_mapping.run.metrics import compute_metrics, write_metrics
+from terrain_mapping.run.progress import ProgressBar
+from terrain_mapping.run.run_record import RunRecord
+from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR, Scenario, scenario_from_mapping
 
 __all__ = [
     "EXPERIMENT_CONFIG_DIR",
@@ -195,7 +195,7 @@ def run_case_loop(
 
 def run_case_on_worker(scenario: Scenario, observe: Observer | None = None) -> CaseRun:
     """:func:`run_case_loop` in a cluster's worker, on the worker's cached build of the scenario's terrain."""
-    from terrain_mapping.app.sweep import cached_terrain
+    from terrain_mapping.sweep.sweep import cached_terrain
 
     return run_case_loop(scenario, cached_terrain(scenario)[0], observe)
 
@@ -234,7 +234,7 @@ class Runner:
         Draw the bar (stderr).
     workers : int, optional
         Run on a local Dask cluster of this many worker processes (the sweep's,
-        :func:`terrain_mapping.app.sweep.open_client`): :meth:`submit_case` then returns at once and the
+        :func:`terrain_mapping.sweep.sweep.open_client`): :meth:`submit_case` then returns at once and the
         runs go on in parallel. None (default) runs each run in this process when it is submitted. The
         results are the same either way: a run depends on its scenario and seed only.
 
@@ -281,7 +281,7 @@ class Runner:
             case = run_case_loop(scenario, self.terrain(scenario)[0], observe)
             return PendingRun(self, label, scenario, source=case)
         if self._client is None:
-            from terrain_mapping.app.sweep import open_client
+            from terrain_mapping.sweep.sweep import open_client
 
             self._client, _ = self._stack.enter_context(open_client(self.workers, None))
         future = self._client.submit(

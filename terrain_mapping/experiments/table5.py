@@ -27,8 +27,6 @@ import matplotlib
 import numpy as np
 
 from radar_sim.scenario_terrain import ScenarioTerrain
-from terrain_mapping.app.figures import new_figure, save_figure
-from terrain_mapping.app.run_record import RunRecord
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.domain.errors import ScenarioError
 from terrain_mapping.experiments.nested_tap import (
@@ -43,6 +41,8 @@ from terrain_mapping.experiments.paper import TABLE5
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, truth_cells, truth_headers
+from terrain_mapping.report.figures import new_figure, save_figure
+from terrain_mapping.run.run_record import RunRecord
 
 __all__ = ["VARIANTS", "run_table5"]
 

@@ -22,13 +22,13 @@ import matplotlib
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.app.figures import new_figure, save_figure
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.domain.roughness import rms_roughness
 from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row, seed_stats
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, fmt_seeds, truth_cells, truth_headers
+from terrain_mapping.report.figures import new_figure, save_figure
 
 __all__ = ["TERRAINS", "run_table7"]
 

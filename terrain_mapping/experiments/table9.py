@@ -25,7 +25,6 @@ from typing import Any, Literal
 import matplotlib
 import numpy as np
 
-from terrain_mapping.app.figures import new_figure, save_figure
 from terrain_mapping.core.baselines import KMEANS_READINGS
 from terrain_mapping.experiments.paper import TABLE9
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
@@ -39,6 +38,7 @@ from terrain_mapping.experiments.tables import (
     truth_cells,
     truth_headers,
 )
+from terrain_mapping.report.figures import new_figure, save_figure
 
 __all__ = ["METHODS", "run_table9"]
 

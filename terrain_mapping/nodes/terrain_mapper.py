@@ -73,7 +73,6 @@ from terrain_mapping.domain.post_grid import PostGrid
 from terrain_mapping.domain.preload_error import PreloadError, preload_posts
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.domain.terrain_sources import load_terrain
-from terrain_mapping.domain.tile_writer import RefinedTile
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import (
     grid_region_georef,
@@ -99,6 +98,7 @@ from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.package_paths import resolve_path
 from terrain_mapping.ros.params import LiveParameters, LiveSection, declare_config
+from terrain_mapping.tiles.tile_writer import RefinedTile
 
 __all__ = ["INTERFACE", "MapNodeConfig", "TerrainMapperNode", "main", "save_map_geotiff"]
 
@@ -208,7 +208,7 @@ class TerrainMapperNode(Node):
         The post grid of ``mapper``'s map (its geo-reference).
     follow : callable, optional
         ``follow(map_origin_deg) -> PostGrid | None``, injected with a map that moves with the aircraft
-        (:class:`terrain_mapping.app.moving_world.MapFollower`): called with a scan's map origin when it is
+        (:class:`terrain_mapping.sortie.moving_world.MapFollower`): called with a scan's map origin when it is
         not this map's, it moves ``mapper``'s map to the window of that origin and returns its grid (None:
         it cannot follow, and the scan is refused as of another map).
     save_tiles : callable, optional

@@ -854,7 +854,7 @@ def reading_around_damage(skip: bool = True) -> Iterator[None]:
     """Within the block, :func:`open_bag` without an explicit ``skip_damaged`` uses ``skip``.
 
     For a command that opens a bag through code that has no such option (``terrain-mapping replay
-    --skip-damaged`` around :func:`~terrain_mapping.app.replay.replay_bag`).
+    --skip-damaged`` around :func:`~terrain_mapping.run.replay.replay_bag`).
     """
     token = _SKIP_DAMAGED.set(skip)
     try:

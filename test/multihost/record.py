@@ -19,7 +19,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from terrain_mapping.app.recorder import BagRecorder
+from terrain_mapping.graph.recorder import BagRecorder
 from terrain_mapping.ros import topics
 
 

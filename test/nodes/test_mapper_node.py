@@ -18,13 +18,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
 from terrain_mapping_msgs.srv import SaveMap
 
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.domain.errors import ConfigError, ScenarioError, TerrainMappingError
 from terrain_mapping.domain.map_io import read_layers_geotiff
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import array_to_pointcloud2, elevation_grid_to_layers, radar_scan_msg
 from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
@@ -404,7 +404,7 @@ def test_a_node_reading_the_scenarios_parameters_builds_its_preload_with_the_sam
 ):
     import yaml
 
-    from terrain_mapping.app import graph
+    from terrain_mapping.graph import runner as graph
 
     # The map.* parameters a graph run with --processes gives the node, for a scenario with the key.
     noisy = scenario.with_overrides(terrain={"preload_error": {"sigma_m": 2.5, "correlation_m": 250.0,

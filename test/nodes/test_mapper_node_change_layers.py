@@ -14,12 +14,12 @@ from grid_map_msgs.msg import GridMap
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import ElevationGrid, MapperStats, RadarScan
 
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.domain.map_io import read_layers_geotiff
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode, save_map_geotiff
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import elevation_grid_to_layers, radar_scan_msg
 from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_until

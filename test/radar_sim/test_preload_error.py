@@ -103,9 +103,9 @@ def test_the_seed_defaults_to_zero_and_is_the_errors_own() -> None:
 
 
 def test_a_graph_run_in_processes_hands_the_error_to_the_mapper_node(tmp_path: Path) -> None:
-    from terrain_mapping.app import graph
-    from terrain_mapping.app.scenario import load_scenario
+    from terrain_mapping.graph import runner as graph
     from terrain_mapping.nodes.terrain_mapper import MapNodeConfig
+    from terrain_mapping.run.scenario import load_scenario
 
     small = load_scenario(Path(__file__).resolve().parents[2] / "config" / "test_small.yaml")
 
@@ -124,7 +124,7 @@ def test_a_graph_run_in_processes_hands_the_error_to_the_mapper_node(tmp_path: P
 
 
 def test_a_sortie_refuses_a_preload_error_as_not_supported_yet() -> None:
-    from terrain_mapping.app.sortie import sortie_from_mapping
+    from terrain_mapping.sortie.fly import sortie_from_mapping
 
     sortie = {"terrain": {"source": "/data/dted", "preload_error": ERROR},
               "route": {"waypoints": [{"lat": 36.2, "lon": -105.9}, {"lat": 36.2, "lon": -105.5}],

@@ -10,9 +10,9 @@ import pytest
 from radar_sim.flight import Flight, FlightConfig
 from radar_sim.radar import RADAR_PRESETS, RadarModel, radar_config_from_mapping
 from radar_sim.truth import TruthSurface
-from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.domain.geo import MapFrame
+from terrain_mapping.run.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 FRAME = MapFrame(36.0, -84.0)

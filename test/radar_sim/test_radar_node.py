@@ -21,12 +21,12 @@ from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
 from tf2_msgs.msg import TFMessage
 
 from radar_sim.node import RadarSimNode, SimConfig
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import radar_points_from_cloud, stamp_seconds, transforms_from_msg
+from terrain_mapping.run.closed_loop import build_world
+from terrain_mapping.run.scenario import load_scenario
 
 from ..helpers import REPO, SMALL
 from ..ros_helpers import ros_session, spin_for, spin_until

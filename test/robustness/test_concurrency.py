@@ -20,8 +20,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from terrain_mapping_msgs.msg import AzimuthCommand
 
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.graph import (
+from terrain_mapping.cli import EXIT_INTERRUPTED
+from terrain_mapping.graph.runner import (
     FREE_DOMAIN_CANDIDATES,
     RECORDER_NODE,
     DomainWatch,
@@ -30,8 +30,8 @@ from terrain_mapping.app.graph import (
     free_domain_id,
     run_graph,
 )
-from terrain_mapping.cli import EXIT_INTERRUPTED
 from terrain_mapping.ros import topics
+from terrain_mapping.run.closed_loop import build_world
 
 from .. import bag_topics
 from ..helpers import small_scenario_fixtures

@@ -15,8 +15,6 @@ import yaml
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.replay import replay_bag, scenario_from_bag
 from terrain_mapping.cli import main
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.ros.bag_types import (
@@ -27,6 +25,8 @@ from terrain_mapping.ros.bag_types import (
     project_typestore,
     reading_around_damage,
 )
+from terrain_mapping.run.closed_loop import build_world
+from terrain_mapping.run.replay import replay_bag, scenario_from_bag
 
 from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures

@@ -19,9 +19,9 @@ from terrain_mapping_msgs.msg import AzimuthCommand
 
 from radar_sim.node import RadarSimNode, SimConfig
 from scan_controller.node import ScanControllerNode
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros.diagnostics import REASON_CLOUD, REASON_FRAME, REASON_INTERNAL, REASON_VALUE
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until

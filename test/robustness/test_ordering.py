@@ -9,7 +9,6 @@ import pytest
 
 from scan_controller.node import ScanControllerNode
 from scan_controller.policy import ControllerInput, make_policy
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros.diagnostics import (
     MAX_SCAN_GAP,
@@ -18,6 +17,7 @@ from terrain_mapping.ros.diagnostics import (
     REASON_SCAN_ID_JUMP,
     ScanSequence,
 )
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.graph import GraphError, run_graph
 from terrain_mapping.cli import main
+from terrain_mapping.graph.runner import GraphError, run_graph
 from terrain_mapping.ros import bag_types
+from terrain_mapping.run.closed_loop import build_world
 
 from .. import bag_topics
 from ..helpers import SMALL, small_scenario_fixtures

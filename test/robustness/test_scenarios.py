@@ -12,11 +12,11 @@ import pytest
 import yaml
 from affine import Affine
 
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.scenario import load_scenario
 from terrain_mapping.cli import main
 from terrain_mapping.domain.dem import write_geotiff
 from terrain_mapping.domain.errors import ScenarioError
+from terrain_mapping.run.closed_loop import build_world
+from terrain_mapping.run.scenario import load_scenario
 
 from ..helpers import SMALL
 

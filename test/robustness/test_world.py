@@ -10,13 +10,13 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from radar_sim.node import RadarSimNode, SimConfig
-from terrain_mapping.app.closed_loop import build_world
-from terrain_mapping.app.replay import replay_bag
-from terrain_mapping.app.run_record import run_record_from_bag
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import radar_scan_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import REASON_MAP_ORIGIN
+from terrain_mapping.run.closed_loop import build_world
+from terrain_mapping.run.replay import replay_bag
+from terrain_mapping.run.run_record import run_record_from_bag
 
 from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures

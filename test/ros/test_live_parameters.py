@@ -15,11 +15,11 @@ from terrain_mapping_msgs.msg import MapperStats
 
 from radar_sim.node import RadarSimNode, SimConfig
 from scan_controller.node import ScanControllerNode
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.core.mapper import TerrainMapper
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_until

@@ -15,12 +15,12 @@ from radar_sim import node as radar_module
 from radar_sim.node import RadarSimNode
 from scan_controller import node as controller_module
 from scan_controller.node import ScanControllerNode
-from terrain_mapping.app.closed_loop import build_world
 from terrain_mapping.domain.errors import ScenarioError
 from terrain_mapping.nodes import terrain_mapper as mapper_module
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_help import render_help
+from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import REPO, small_scenario_fixtures
 from ..install_layout import VENV_SCRIPTS

@@ -12,8 +12,8 @@ import yaml
 from rclpy.context import Context
 
 from radar_sim.node import RadarSimNode
-from terrain_mapping.app.param_files import ANY_NAMESPACE
 from terrain_mapping.domain.errors import ConfigError
+from terrain_mapping.launch.param_files import ANY_NAMESPACE
 from terrain_mapping.ros.package_paths import PACKAGE_SCHEME, resolve_path
 
 from ..helpers import REPO

@@ -1,0 +1,248 @@
+"""The launch YAML interpreter: the shipped file resolved, `ros2 run`-style lookup, and clear refusals."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
+from terrain_mapping.launch.ament_index import AmentIndexError, find_executable, package_share
+from terrain_mapping.launch.launch_file import LaunchFileError, declared_args, parse_launch_args, plan_launch
+from terrain_mapping.ros import topics
+
+from ..helpers import REPO, SMALL
+from ..install_layout import PACKAGE, VENV_SCRIPTS, lay_out_prefix, setup_declarations
+
+LAUNCH = REPO / "launch" / "terrain_mapping.launch.yaml"
+NODES = ("terrain_mapper", "scan_controller", "radar_sim")
+
+
+@pytest.fixture(scope="module")
+def prefix(tmp_path_factory) -> Path:
+    return lay_out_prefix(tmp_path_factory.mktemp("install"))
+
+
+@pytest.fixture
+def environ(prefix) -> dict[str, str]:
+    return {"AMENT_PREFIX_PATH": os.pathsep.join([str(prefix), "/nonexistent/prefix"])}
+
+
+def ros_args(node) -> list[str]:
+    return list(node.ros_args)
+
+
+def pairs(args: list[str], flag: str) -> list[str]:
+    return [args[i + 1] for i, a in enumerate(args) if a == flag]
+
+
+# -- the install layout ------------------------------------------------------------------------------
+def test_setup_installs_the_launch_file_and_every_config_to_the_package_share():
+    data_files, _ = setup_declarations()
+    installed = {f"{folder}/{Path(f).name}" for folder, files in data_files for f in files}
+    assert f"share/{PACKAGE}/launch/terrain_mapping.launch.yaml" in installed
+    assert f"share/ament_index/resource_index/packages/{PACKAGE}" in installed
+    for config in ("radar_sim", "terrain_mapper", "scan_controller", "demo"):
+        assert f"share/{PACKAGE}/config/{config}.yaml" in installed
+
+
+def test_every_console_script_is_installed_where_ros2_run_looks():
+    _, scripts = setup_declarations()
+    assert set(NODES) <= set(scripts)
+    for script in scripts:
+        path = VENV_SCRIPTS / script
+        assert path.is_file() and os.access(path, os.X_OK), f"{path} is not an installed executable"
+
+
+def test_executables_and_shares_resolve_through_the_first_prefix_that_indexes_the_package(prefix, tmp_path):
+    shadow = tmp_path / "shadow"  # earlier on the path but without the index marker: skipped, as ros2 does
+    (shadow / "lib" / PACKAGE).mkdir(parents=True)
+    environ = {"AMENT_PREFIX_PATH": os.pathsep.join([str(shadow), str(prefix)])}
+    for exe in NODES:
+        assert find_executable(PACKAGE, exe, environ) == prefix / "lib" / PACKAGE / exe
+    assert package_share(PACKAGE, environ) == prefix / "share" / PACKAGE
+
+
+def test_an_unindexed_package_or_missing_executable_is_an_error_naming_it(prefix):
+    with pytest.raises(AmentIndexError, match=r"package 'nope' is not in the ament index.*setup.bash"):
+        find_executable("nope", "x", {"AMENT_PREFIX_PATH": str(prefix)})
+    with pytest.raises(AmentIndexError, match=r"no executable 'ghost'.*missing"):
+        find_executable(PACKAGE, "ghost", {"AMENT_PREFIX_PATH": str(prefix)})
+    with pytest.raises(AmentIndexError, match=r"AMENT_PREFIX_PATH=\(unset\)"):
+        find_executable(PACKAGE, "radar_sim", {})
+
+
+def test_the_colcon_install_has_every_file_the_launch_file_finds_in_the_share():
+    """The workspace's own colcon install (what ``make`` builds and ``source install/setup.bash`` indexes)
+    holds the parameter files the shipped launch file finds through ``$(find-pkg-share ...)``."""
+    install = REPO / "install" / PACKAGE
+    if not (install / "share" / "ament_index" / "resource_index" / "packages" / PACKAGE).is_file():
+        pytest.skip(f"no colcon install at {install} (make builds it)")
+    prefixes = f"{install}{os.pathsep}{os.environ.get('AMENT_PREFIX_PATH', '')}"
+    environ = {**os.environ, "AMENT_PREFIX_PATH": prefixes}
+    share = package_share(PACKAGE, environ)
+    assert share == install / "share" / PACKAGE
+    plan = plan_launch(LAUNCH, environ=environ)
+    files = [Path(f) for node in plan.nodes for f in pairs(ros_args(node), "--params-file")]
+    # each node's own file, and the mapper's mode file
+    assert len(files) == len(NODES) + 1 and all(f.is_file() and f.is_relative_to(share) for f in files), files
+
+
+# -- the shipped file ---------------------------------------------------------------------------------
+def test_the_shipped_file_starts_the_three_nodes_with_their_shipped_parameter_files(prefix, environ):
+    plan = plan_launch(LAUNCH, environ=environ)
+    assert [n.name for n in plan.nodes] == list(NODES)
+    for node in plan.nodes:
+        assert node.executable == prefix / "lib" / PACKAGE / node.name
+        args = ros_args(node)
+        assert node.argv()[:2] == [str(node.executable), "--ros-args"]
+        assert f"__node:={node.name}" in pairs(args, "-r") and "__ns:=/" in pairs(args, "-r")
+        params_file, *mode_file = pairs(args, "--params-file")
+        assert Path(params_file) == prefix / "share" / PACKAGE / "config" / f"{node.name}.yaml"
+        # The file's top key is the node's name in any namespace: it applies to the node as named here.
+        assert f"/**/{node.name}" in yaml.safe_load(Path(params_file).read_text())
+        assert [Path(f).name for f in mode_file] == (["mode_lockstep.yaml"] if node.name == "terrain_mapper"
+                                                     else [])
+    radar = plan.nodes[2]
+    assert f"sim.scenario_file:={prefix}/share/{PACKAGE}/config/demo.yaml" in pairs(ros_args(radar), "-p")
+    assert "sim.scans:=100" in pairs(ros_args(radar), "-p")
+    assert f"{topics.RADAR_POINTS}:={topics.RADAR_POINTS}" in pairs(ros_args(radar), "-r")
+
+
+def test_launch_arguments_override_defaults_and_inline_parameters_follow_the_file(environ):
+    plan = plan_launch(
+        LAUNCH,
+        parse_launch_args([f"scenario:={SMALL}", "scans:=24", "namespace:=uav1", "update_rule:=fuse",
+                           "points_topic:=/viewer/points"]),
+        environ=environ,
+    )
+    mapper, controller, radar = plan.nodes
+    assert plan.args["scans"] == "24" and plan.args["mode"] == "lockstep"
+    args = ros_args(radar)
+    assert f"sim.scenario_file:={SMALL}" in pairs(args, "-p") and "sim.scans:=24" in pairs(args, "-p")
+    # A later parameter overrides an earlier one for the node: the inline values come after the file.
+    assert args.index("--params-file") < args.index("-p")
+    assert "mapper.update_rule:=fuse" in pairs(ros_args(mapper), "-p")
+    assert all(n.namespace == "/uav1" for n in plan.nodes)  # made absolute, as launch_ros does
+    assert f"{topics.RADAR_POINTS}:=/viewer/points" in pairs(args, "-r")
+    assert pairs(ros_args(controller), "-p") == []
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_mode_gives_the_mapper_the_scan_queue_a_run_of_that_mode_gives_it(mode, environ):
+    mapper, _controller, radar = plan_launch(LAUNCH, {"mode": mode}, environ=environ).nodes
+    own, mode_file = pairs(ros_args(mapper), "--params-file")
+    assert Path(own).name == "terrain_mapper.yaml" and Path(mode_file).name == f"mode_{mode}.yaml"
+    # after the mapper's own file, so the mode's queue wins over the file's default
+    args = ros_args(mapper)
+    assert args.index(own) < args.index(mode_file)
+    (section,) = yaml.safe_load(Path(mode_file).read_text()).values()
+    assert section["ros__parameters"]["map.scan_queue_depth"] == SCAN_QUEUE_DEPTH[mode]
+    assert f"sim.mode:={mode}" in pairs(ros_args(radar), "-p")
+
+
+def test_declared_arguments_list_names_defaults_and_descriptions():
+    args = {a.name: a for a in declared_args(LAUNCH)}
+    assert {"scenario", "scans", "terrain_source", "namespace", "radar_params"} <= set(args)
+    assert args["scans"].default == "100" and args["scans"].description
+    assert args["scenario"].default == "$(find-pkg-share terrain_mapping)/config/demo.yaml"
+
+
+def test_launch_arguments_on_the_command_line_are_name_colon_equals_value():
+    assert parse_launch_args(["a:=1", "b:=x:=y", "c:="]) == {"a": "1", "b": "x:=y", "c": ""}
+    with pytest.raises(LaunchFileError, match="expected NAME:=VALUE"):
+        parse_launch_args(["scans=24"])
+
+
+# -- substitutions and values -------------------------------------------------------------------------
+def write(tmp_path: Path, entries: list) -> Path:
+    path = tmp_path / "test.launch.yaml"
+    path.write_text(yaml.safe_dump({"launch": entries}, sort_keys=False))
+    return path
+
+
+def node(**body) -> dict:
+    return {"node": {"pkg": PACKAGE, "exec": "scan_controller", **body}}
+
+
+def test_substitutions_nest_and_their_results_are_not_substituted_again(tmp_path, environ):
+    path = write(tmp_path, [
+        {"arg": {"name": "pkg", "default": PACKAGE}},
+        {"arg": {"name": "name", "default": "$(env NODE_NAME fallback_name)"}},
+        node(name="$(var name)", param=[
+            {"name": "share", "value": "$(find-pkg-share $(var pkg))"},
+            {"name": "here", "value": "$(dirname)/$(filename)"},
+            {"name": "raw", "value": "$(env RAW)"},
+        ]),
+    ])
+    plan = plan_launch(path, environ={**environ, "RAW": "$(var pkg)"})
+    (n,) = plan.nodes
+    assert n.name == "fallback_name"
+    params = pairs(ros_args(n), "-p")
+    prefix = environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0]
+    assert params == [f"share:={prefix}/share/{PACKAGE}", f"here:={path.resolve()}", "raw:=$(var pkg)"]
+
+
+def test_parameter_values_reach_the_node_as_the_yaml_the_file_wrote(tmp_path, environ):
+    path = write(tmp_path, [node(param=[
+        {"name": "b", "value": True}, {"name": "i", "value": 3}, {"name": "f", "value": 0.5},
+        {"name": "l", "value": [1, 2]}, {"name": "s", "value": "text"}, {"name": "e", "value": ""},
+    ], remap=[{"from": "a", "to": "b"}], args="--x 'y z'", ros_args="--log-level warn",
+        env=[{"name": "FOO", "value": 1}], output="log")])
+    (n,) = plan_launch(path, environ=environ).nodes
+    args = ros_args(n)
+    assert pairs(args, "-p") == ["b:=true", "i:=3", "f:=0.5", "l:=[1, 2]", "s:=text", "e:=''"]
+    assert pairs(args, "-r") == ["a:=b"] and args[-2:] == ["--log-level", "warn"]
+    assert n.argv()[1:3] == ["--x", "y z"] and n.env == {"FOO": "1"} and n.output == "log"
+
+
+# -- refusals: each names the file, the entry and the key ------------------------------------------------
+#: case → (entries, what the message says after "FILE: launch[0]").
+UNSUPPORTED = {
+    "include": ([{"include": {"file": "other.launch.yaml"}}], r": 'include' entries are not supported"),
+    "group": ([{"group": {"scoped": True}}], r": 'group' entries are not supported"),
+    "executable": ([{"executable": {"cmd": "ls"}}], r": 'executable' entries are not supported"),
+    "let": ([{"let": {"name": "a", "value": "b"}}], r": 'let' entries"),
+    "node key": ([node(name="n", respawn=True)], r" node n: key 'respawn' of 'node' is not supported"),
+    "arg key": ([{"arg": {"name": "a", "choices": ["x"]}}], r" arg a: key 'choices' of 'arg'"),
+    "eval": ([node(name="n", namespace="$(eval 1+1)")], r" node n: key 'namespace': substitution \$\(eval"),
+    "anon": ([node(name="$(anon x)")], r" node \$\(anon x\): key 'name': substitution \$\(anon"),
+    "nested params": ([node(name="n", param=[{"name": "g", "param": [{"name": "a", "value": 1}]}])],
+                      r" node n: key 'param\[0\]': .*no nested groups"),
+    "output both": ([node(name="n", output="both")], r" node n: key 'output': 'both' is not supported"),
+    "undeclared var": ([node(name="$(var who)")],
+                       r" node \$\(var who\): key 'name': \$\(var who\): no launch argument"),
+    "no pkg": ([{"node": {"exec": "radar_sim", "name": "n"}}], r" node n: key 'pkg': missing"),
+    "unknown pkg": ([{"node": {"pkg": "nope", "exec": "x"}}], r": key 'exec': package 'nope' is not"),
+    "unknown exec": ([node(exec="ghost")], r": key 'exec': .*no executable 'ghost'"),
+    "missing param file": ([node(param=[{"from": "/no/such.yaml"}])],
+                           r": key 'param\[0\].from': parameter file /no/such.yaml does not exist"),
+    "unbalanced": ([node(name="$(var x")], r" node \$\(var x: key 'name': unbalanced substitution"),
+    "required arg": ([{"arg": {"name": "must"}}], r" arg must: launch argument 'must' has no default"),
+    "two kinds": ([{"node": {}, "arg": {}}], r": an entry is a mapping of one kind"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(UNSUPPORTED))
+def test_what_the_interpreter_cannot_run_is_refused_naming_file_entry_and_key(case, tmp_path, environ):
+    entries, message = UNSUPPORTED[case]
+    path = write(tmp_path, entries)
+    with pytest.raises(LaunchFileError, match=rf"^{re.escape(str(path))}: launch\[0\]{message}"):
+        plan_launch(path, environ=environ)
+
+
+def test_a_file_that_is_not_a_launch_file_or_an_undeclared_argument_is_refused(tmp_path, environ):
+    path = tmp_path / "x.launch.yaml"
+    path.write_text("nodes: []\n")
+    with pytest.raises(LaunchFileError, match="the one key 'launch'"):
+        plan_launch(path, environ=environ)
+    path.write_text("launch: [\n")
+    with pytest.raises(LaunchFileError, match="not valid YAML"):
+        plan_launch(path, environ=environ)
+    with pytest.raises(LaunchFileError, match="cannot read the launch file"):
+        plan_launch(tmp_path / "missing.yaml", environ=environ)
+    with pytest.raises(LaunchFileError, match=r"no launch argument scanz is declared \(declared: .*scans"):
+        plan_launch(LAUNCH, {"scanz": "1"}, environ=environ)
