@@ -5,7 +5,7 @@ The sweep is ``config/test_small.yaml`` (the small Jacksboro scenario) with ``--
 runs, each ``--repeats`` times (median reported), every one warm (numba kernels loaded and the terrain
 built in each process beforehand, as in a long sweep):
 
-1. a plain loop in this process: :func:`terrain_mapping.sweep.sweep.execute_run` and the run's two files,
+1. a plain loop in this process: :func:`terrain_mapping.sweep.plan.execute_run` and the run's two files,
    run after run, no Dask;
 2. ``run_sweep`` on a LocalCluster of 1 worker process: the same runs as tasks, so the difference to (1)
    divided by the runs is Dask's overhead per run (submission, scheduling, pickling the scenario and
@@ -36,15 +36,10 @@ from pathlib import Path  # noqa: E402
 from distributed import Client  # noqa: E402
 
 from terrain_mapping.run.metrics import write_metrics  # noqa: E402
-from terrain_mapping.sweep.sweep import (  # noqa: E402
-    SweepSpec,
-    default_workers,
-    execute_run,
-    local_cluster,
-    plan_runs,
-    run_sweep,
-    sweep_spec_from_mapping,
-)
+from terrain_mapping.sweep.cluster import default_workers, local_cluster  # noqa: E402
+from terrain_mapping.sweep.plan import execute_run, plan_runs  # noqa: E402
+from terrain_mapping.sweep.spec import SweepSpec, sweep_spec_from_mapping  # noqa: E402
+from terrain_mapping.sweep.sweep import run_sweep  # noqa: E402
 
 RULES = ["replace", "fuse"]
 

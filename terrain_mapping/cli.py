@@ -28,7 +28,7 @@ names the file, key, parameter, folder or clash); 128 + the signal for a run sto
 for SIGINT (Ctrl-C), 143 for SIGTERM, 129 for SIGHUP — with the bag closed and readable. A second
 signal skips writing the report of the interrupted run. Graph runs use ``ROS_DOMAIN_ID`` when it is
 set, and otherwise a domain no other DDS participant on this machine uses
-(:func:`terrain_mapping.graph.runner.free_domain_id`).
+(:func:`terrain_mapping.graph.domain_watch.free_domain_id`).
 """
 
 from __future__ import annotations
@@ -67,16 +67,6 @@ DEMO_CONFIG = "demo.yaml"
 #: Where ``--foxglove`` given without a value serves (``terrain_mapping.graph.foxglove_live.DEFAULT_ADDRESS``,
 #: which a test keeps equal): spelled out here so that ``--help`` does not import the SDK.
 FOXGLOVE_DEFAULT = "127.0.0.1:8765"
-
-
-def _config_path(name: str) -> Path:
-    from terrain_mapping.run.scenario import DEFAULT_CONFIG_DIR
-
-    path = Path(name)
-    if path.is_file():
-        return path
-    candidate = DEFAULT_CONFIG_DIR / name
-    return candidate if candidate.is_file() else path
 
 
 def _apply_sets(scenario: Scenario, sets: list[str]) -> Scenario:
@@ -151,7 +141,7 @@ def _ros_domain_id() -> int | None:
     """The user's ``ROS_DOMAIN_ID`` (None: rcl reads it), or else a domain free on this machine."""
     if os.environ.get("ROS_DOMAIN_ID", "").strip():
         return None
-    from terrain_mapping.graph.runner import free_domain_id
+    from terrain_mapping.graph.domain_watch import free_domain_id
 
     domain = free_domain_id()
     print(f"ROS domain {domain} (free on this machine; set ROS_DOMAIN_ID to choose one)")
@@ -254,9 +244,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from terrain_mapping.report.scan_panel import summary_table
     from terrain_mapping.run.closed_loop import build_world
     from terrain_mapping.run.replay import replay_bag
-    from terrain_mapping.run.scenario import load_scenario
+    from terrain_mapping.run.scenario import load_scenario, resolve_config_path
 
-    scenario = _apply_sets(load_scenario(_config_path(DEMO_CONFIG)), args.set)
+    scenario = _apply_sets(load_scenario(resolve_config_path(DEMO_CONFIG)), args.set)
     out = Path(args.out)
     with _live_view(args.foxglove, scenario.namespace) as live:
         paper, stopped_by, ran = _run(scenario, out, processes=args.processes, no_ros=False, live=live)
@@ -290,11 +280,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from terrain_mapping.run.scenario import load_scenario
+    from terrain_mapping.run.scenario import load_scenario, resolve_config_path
 
     if args.foxglove is not None and args.no_ros:
         raise TerrainMappingError("--foxglove serves the ROS graph's topics; --no-ros runs none (drop one)")
-    scenario = _apply_sets(load_scenario(_config_path(args.config)), args.set)
+    scenario = _apply_sets(load_scenario(resolve_config_path(args.config)), args.set)
     with _live_view(args.foxglove, scenario.namespace) as live:
         _, stopped_by, _ = _run(
             scenario, Path(args.out), processes=args.processes, no_ros=args.no_ros, live=live
@@ -307,10 +297,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from terrain_mapping.ros.bag_types import reading_around_damage
     from terrain_mapping.run.closed_loop import build_world
     from terrain_mapping.run.replay import replay_bag, scenario_from_bag
-    from terrain_mapping.run.scenario import load_scenario
+    from terrain_mapping.run.scenario import load_scenario, resolve_config_path
 
     bag = Path(args.bag)
-    scenario = load_scenario(_config_path(args.config)) if args.config else scenario_from_bag(bag)
+    scenario = load_scenario(resolve_config_path(args.config)) if args.config else scenario_from_bag(bag)
     scenario = _apply_sets(scenario, args.set)
     out = check_output_dir(args.out)
     with _live_view(args.foxglove, scenario.namespace) as live:

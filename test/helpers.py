@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from terrain_mapping.core.scan_stats import ScanStats
-from terrain_mapping.graph.runner import GraphRun, run_graph
+from terrain_mapping.graph.lockstep import GraphRun
+from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.run.closed_loop import build_world
 from terrain_mapping.run.scenario import load_scenario
 

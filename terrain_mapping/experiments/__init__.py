@@ -1,13 +1,13 @@
 """The paper's experiments (DESIGN §9: ``terrain-mapping experiment NAME --out DIR``), ROS-free.
 
-``table5`` (with Figs. 7–10), ``table6``, ``table7`` (with Table 8 and Fig. 11) and ``table9`` (with
-Fig. 12), ``fuse`` (ours: no harm to an accurate map, :mod:`terrain_mapping.experiments.fuse`) and
-``changes`` (ours: repairing the terrain that changed, :mod:`terrain_mapping.experiments.changes`) run the
-pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
-and write each table as CSV and Markdown beside the paper's numbers, extended with the truth columns of
-metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all
-four into ``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything
-and writes it.
+``table5`` (with Figs. 7–10), ``table6``, ``table7`` (with Table 8 and Fig. 11) and ``table9`` (with Fig.
+12), in :mod:`terrain_mapping.experiments.paper`, and beyond the paper
+(:mod:`terrain_mapping.experiments.beyond_paper`) ``fuse`` (ours: no harm to an accurate map) and
+``changes`` (ours: repairing the terrain that changed) run the pure-Python closed loop over the scenarios of
+``config/experiments/`` for several seeds, and write each table as CSV and Markdown beside the paper's
+numbers, extended with the truth columns of metrics.json.
+:func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all of them into
+``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything and writes it.
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ def run_experiment(
         raise TerrainMappingError(f"unknown experiment {name!r}; choose one of {', '.join(EXPERIMENTS)}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise TerrainMappingError(f"--workers {workers!r}: need a whole number >= 1")
-    from terrain_mapping.experiments import changes, fuse, table5, table6, table7, table9
+    from terrain_mapping.experiments.beyond_paper import changes, fuse
+    from terrain_mapping.experiments.paper import table5, table6, table7, table9
 
     runners = {
         "changes": changes.run_changes,

@@ -2,12 +2,12 @@
 
 :func:`write_results_doc` reads ``ROOT/<experiment>/summary.json`` (written by
 :func:`terrain_mapping.experiments.run_experiment` for table5, table6, table7, table9), puts each table
-beside the paper's numbers (the tables already carry them) and writes one paragraph per table on where
-we match, where we differ and why, and what the truth columns show
-(:mod:`~terrain_mapping.experiments.prose_gmm`, :mod:`~terrain_mapping.experiments.prose_maps`). Every
-number of ours in the prose comes from the runs, and every sentence that states a result is checked on
-them (:class:`~terrain_mapping.experiments.claims.Claims`): if a claim no longer holds, the document is
-not written and the error names each failed claim with its numbers.
+beside the paper's numbers (the tables already carry them) and writes one paragraph per table on where we
+match, where we differ and why, and what the truth columns show
+(:mod:`~terrain_mapping.experiments.paper.prose_gmm`, :mod:`~terrain_mapping.experiments.paper.prose_maps`).
+Every number of ours in the prose comes from the runs, and every sentence that states a result is checked on
+them (:class:`~terrain_mapping.experiments.claims.Claims`): if a claim no longer holds, the document is not
+written and the error names each failed claim with its numbers.
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from terrain_mapping.experiments import EXPERIMENTS
+from terrain_mapping.experiments.beyond_paper.prose_changes import changes_prose
+from terrain_mapping.experiments.beyond_paper.prose_fuse import fuse_prose
 from terrain_mapping.experiments.claims import Claims, OnFalseClaim, Summary
-from terrain_mapping.experiments.prose_changes import changes_prose
-from terrain_mapping.experiments.prose_fuse import fuse_prose
-from terrain_mapping.experiments.prose_gmm import table5_prose, table7_prose
-from terrain_mapping.experiments.prose_maps import table6_prose, table9_prose
+from terrain_mapping.experiments.paper.prose_gmm import table5_prose, table7_prose
+from terrain_mapping.experiments.paper.prose_maps import table6_prose, table9_prose
 from terrain_mapping.experiments.tables import Table
 
 __all__ = ["DEFAULT_DOC", "write_results_doc"]

@@ -195,7 +195,7 @@ def run_case_loop(
 
 def run_case_on_worker(scenario: Scenario, observe: Observer | None = None) -> CaseRun:
     """:func:`run_case_loop` in a cluster's worker, on the worker's cached build of the scenario's terrain."""
-    from terrain_mapping.sweep.sweep import cached_terrain
+    from terrain_mapping.sweep.plan import cached_terrain
 
     return run_case_loop(scenario, cached_terrain(scenario)[0], observe)
 
@@ -234,7 +234,7 @@ class Runner:
         Draw the bar (stderr).
     workers : int, optional
         Run on a local Dask cluster of this many worker processes (the sweep's,
-        :func:`terrain_mapping.sweep.sweep.open_client`): :meth:`submit_case` then returns at once and the
+        :func:`terrain_mapping.sweep.cluster.open_client`): :meth:`submit_case` then returns at once and the
         runs go on in parallel. None (default) runs each run in this process when it is submitted. The
         results are the same either way: a run depends on its scenario and seed only.
 
@@ -281,7 +281,7 @@ class Runner:
             case = run_case_loop(scenario, self.terrain(scenario)[0], observe)
             return PendingRun(self, label, scenario, source=case)
         if self._client is None:
-            from terrain_mapping.sweep.sweep import open_client
+            from terrain_mapping.sweep.cluster import open_client
 
             self._client, _ = self._stack.enter_context(open_client(self.workers, None))
         future = self._client.submit(

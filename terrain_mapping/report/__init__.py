@@ -7,8 +7,19 @@ the paper's Fig. 6 and its tables; ``map_layers`` holds the pure layer arithmeti
 show it. Figures are drawn on bare Agg figures (``figures``), never pyplot.
 """
 
-from terrain_mapping.report.bag_views import render_bag_views
-from terrain_mapping.report.run_report import write_run_outputs
-from terrain_mapping.report.scan_panel import plot_scan_panel, summary_table
+from typing import TYPE_CHECKING
 
-__all__ = ["plot_scan_panel", "render_bag_views", "summary_table", "write_run_outputs"]
+from terrain_mapping.domain.lazy_face import lazy_face
+
+if TYPE_CHECKING:
+    from terrain_mapping.report.bag_views import render_bag_views as render_bag_views
+    from terrain_mapping.report.run_report import write_run_outputs as write_run_outputs
+    from terrain_mapping.report.scan_panel import plot_scan_panel as plot_scan_panel
+    from terrain_mapping.report.scan_panel import summary_table as summary_table
+
+__all__, __getattr__ = lazy_face(__name__, {
+    "plot_scan_panel": "scan_panel",
+    "render_bag_views": "bag_views",
+    "summary_table": "scan_panel",
+    "write_run_outputs": "run_report",
+})

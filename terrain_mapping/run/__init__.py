@@ -9,11 +9,29 @@ The face of the room (the modules hold the rest):
 * :func:`replay_bag` (``replay``): a recorded bag's scans through the cores again.
 """
 
-from terrain_mapping.run.closed_loop import World, build_world, run_closed_loop
-from terrain_mapping.run.metrics import compute_metrics
-from terrain_mapping.run.replay import replay_bag
-from terrain_mapping.run.run_record import RunRecord, run_record_from_bag
-from terrain_mapping.run.scenario import Scenario, load_scenario
+from typing import TYPE_CHECKING
 
-__all__ = ["RunRecord", "Scenario", "World", "build_world", "compute_metrics", "load_scenario", "replay_bag",
-           "run_closed_loop", "run_record_from_bag"]
+from terrain_mapping.domain.lazy_face import lazy_face
+
+if TYPE_CHECKING:
+    from terrain_mapping.run.closed_loop import World as World
+    from terrain_mapping.run.closed_loop import build_world as build_world
+    from terrain_mapping.run.closed_loop import run_closed_loop as run_closed_loop
+    from terrain_mapping.run.metrics import compute_metrics as compute_metrics
+    from terrain_mapping.run.replay import replay_bag as replay_bag
+    from terrain_mapping.run.run_record import RunRecord as RunRecord
+    from terrain_mapping.run.run_record import run_record_from_bag as run_record_from_bag
+    from terrain_mapping.run.scenario import Scenario as Scenario
+    from terrain_mapping.run.scenario import load_scenario as load_scenario
+
+__all__, __getattr__ = lazy_face(__name__, {
+    "RunRecord": "run_record",
+    "Scenario": "scenario",
+    "World": "closed_loop",
+    "build_world": "closed_loop",
+    "compute_metrics": "metrics",
+    "load_scenario": "scenario",
+    "replay_bag": "replay",
+    "run_closed_loop": "closed_loop",
+    "run_record_from_bag": "run_record",
+})

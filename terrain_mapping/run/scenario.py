@@ -40,10 +40,21 @@ from terrain_mapping.domain.errors import ConfigError, ScenarioError
 from terrain_mapping.domain.sim_time import parse_start_time
 from terrain_mapping.ros.topics import ROOT_NAMESPACE, check_namespace
 
-__all__ = ["Scenario", "check_document", "load_scenario", "refuse_unknown_keys", "scenario_from_mapping",
-           "seed_and_scans", "DEFAULT_CONFIG_DIR"]
+__all__ = ["Scenario", "check_document", "load_scenario", "refuse_unknown_keys", "resolve_config_path",
+           "scenario_from_mapping", "seed_and_scans", "DEFAULT_CONFIG_DIR"]
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+
+
+def resolve_config_path(name: str | Path) -> Path:
+    """``name`` as a path if it is a file, else the file of that name in ``config/`` if there is one, else
+    ``name`` unchanged (the caller's read then names the missing file). The one lookup of ``--config``,
+    sweep bases and specs."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    candidate = DEFAULT_CONFIG_DIR / path
+    return candidate if candidate.is_file() else path
 _KEYS = {
     "name",
     "terrain",

@@ -6,7 +6,21 @@ under a moving aircraft, re-anchoring the ``map`` frame as it goes; :func:`load_
 through the graph (:func:`run_sortie_graph`), the refined tiles written out at the end.
 """
 
-from terrain_mapping.sortie.fly import Sortie, load_sortie, run_sortie, run_sortie_graph
-from terrain_mapping.sortie.moving_world import MovingWorld
+from typing import TYPE_CHECKING
 
-__all__ = ["MovingWorld", "Sortie", "load_sortie", "run_sortie", "run_sortie_graph"]
+from terrain_mapping.domain.lazy_face import lazy_face
+
+if TYPE_CHECKING:
+    from terrain_mapping.sortie.fly import Sortie as Sortie
+    from terrain_mapping.sortie.fly import load_sortie as load_sortie
+    from terrain_mapping.sortie.fly import run_sortie as run_sortie
+    from terrain_mapping.sortie.fly import run_sortie_graph as run_sortie_graph
+    from terrain_mapping.sortie.moving_world import MovingWorld as MovingWorld
+
+__all__, __getattr__ = lazy_face(__name__, {
+    "MovingWorld": "moving_world",
+    "Sortie": "fly",
+    "load_sortie": "fly",
+    "run_sortie": "fly",
+    "run_sortie_graph": "fly",
+})

@@ -329,7 +329,8 @@ def run_sortie_graph(sortie: Sortie, out_dir: str | Path, *,
     origin (:func:`~terrain_mapping.sortie.moving_world.window_grid`).
     """
     # rclpy only here: the pure loop and `fly --help` run without loading ROS
-    from terrain_mapping.graph.runner import GraphCores, run_cores_in_process
+    from terrain_mapping.graph.lockstep import GraphCores
+    from terrain_mapping.graph.runner import run_cores_in_process
 
     out = Path(out_dir)
     with rasterio.Env(GDAL_CACHEMAX=sortie.moving_map.gdal_cache_mb):

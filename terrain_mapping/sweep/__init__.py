@@ -5,6 +5,17 @@ a local cluster or one you started; :func:`load_sweep_spec` and :func:`plan_runs
 runs without running them.
 """
 
-from terrain_mapping.sweep.sweep import load_sweep_spec, plan_runs, run_sweep
+from typing import TYPE_CHECKING
 
-__all__ = ["load_sweep_spec", "plan_runs", "run_sweep"]
+from terrain_mapping.domain.lazy_face import lazy_face
+
+if TYPE_CHECKING:
+    from terrain_mapping.sweep.plan import plan_runs as plan_runs
+    from terrain_mapping.sweep.spec import load_sweep_spec as load_sweep_spec
+    from terrain_mapping.sweep.sweep import run_sweep as run_sweep
+
+__all__, __getattr__ = lazy_face(__name__, {
+    "load_sweep_spec": "spec",
+    "plan_runs": "plan",
+    "run_sweep": "sweep",
+})

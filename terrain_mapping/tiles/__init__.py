@@ -7,9 +7,19 @@ The face of the room: :func:`open_tile_index` (``tile_index``) reads a folder, l
 tiles of a known surface.
 """
 
-from terrain_mapping.tiles.layer_store import TileLayerStore
-from terrain_mapping.tiles.tile_cache import TileCache
-from terrain_mapping.tiles.tile_index import open_tile_index
-from terrain_mapping.tiles.tile_writer import write_refined_tiles
+from typing import TYPE_CHECKING
 
-__all__ = ["TileCache", "TileLayerStore", "open_tile_index", "write_refined_tiles"]
+from terrain_mapping.domain.lazy_face import lazy_face
+
+if TYPE_CHECKING:
+    from terrain_mapping.tiles.layer_store import TileLayerStore as TileLayerStore
+    from terrain_mapping.tiles.tile_cache import TileCache as TileCache
+    from terrain_mapping.tiles.tile_index import open_tile_index as open_tile_index
+    from terrain_mapping.tiles.tile_writer import write_refined_tiles as write_refined_tiles
+
+__all__, __getattr__ = lazy_face(__name__, {
+    "TileCache": "tile_cache",
+    "TileLayerStore": "layer_store",
+    "open_tile_index": "tile_index",
+    "write_refined_tiles": "tile_writer",
+})

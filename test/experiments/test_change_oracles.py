@@ -1,10 +1,11 @@
-"""The change oracles (terrain_mapping/experiments/change_oracles.py) on points whose answer is known."""
+"""The change oracles (terrain_mapping/experiments/beyond_paper/change_oracles.py) on points whose answer is
+known."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from terrain_mapping.experiments.change_oracles import footprint_oracle, per_post_oracle
+from terrain_mapping.experiments.beyond_paper.change_oracles import footprint_oracle, per_post_oracle
 
 
 def _log(posts: np.ndarray, residual: np.ndarray, q: np.ndarray):

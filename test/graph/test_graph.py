@@ -21,8 +21,10 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from terrain_mapping.graph import lockstep, processes
 from terrain_mapping.graph import runner as graph
-from terrain_mapping.graph.runner import GraphError, run_graph
+from terrain_mapping.graph.errors import GraphError
+from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
@@ -96,7 +98,7 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
 def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
     scenario, terrain, tmp_path, monkeypatch
 ):
-    real_params_files = graph._params_files
+    real_params_files = processes._params_files
 
     def bad_mapper_params(*args, **kwargs):
         files = real_params_files(*args, **kwargs)
@@ -112,8 +114,8 @@ def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
             super().__init__(*args, **kwargs)
             started.append(self)
 
-    monkeypatch.setattr(graph, "_params_files", bad_mapper_params)
-    monkeypatch.setattr(graph.subprocess, "Popen", RecordingPopen)
+    monkeypatch.setattr(processes, "_params_files", bad_mapper_params)
+    monkeypatch.setattr(processes.subprocess, "Popen", RecordingPopen)
     t0 = time.monotonic()
     with pytest.raises(GraphError, match="terrain_mapper") as info:
         run_graph(
@@ -178,7 +180,7 @@ def test_a_lost_best_effort_cloud_neither_hangs_nor_fails_a_lockstep_run_and_is_
     assert counts[bag_topics.RADAR_POINTS] == 5
     assert run.messages_lost == {bag_topics.RADAR_POINTS: 3}
     assert [s.scan_id for s in run.record.scans] == list(range(8))
-    assert graph.messages_lost(counts) == run.messages_lost
+    assert lockstep.messages_lost(counts) == run.messages_lost
 
 
 class FixLosingRecorder(graph.BagRecorder):
@@ -196,7 +198,7 @@ def test_a_lost_reliable_message_fails_a_lockstep_run_naming_it_instead_of_hangi
 ):
     short = scenario.with_overrides(scans=8)
     monkeypatch.setattr(graph, "BagRecorder", FixLosingRecorder)
-    monkeypatch.setattr(graph, "LOCKSTEP_STALL_S", 2.0)
+    monkeypatch.setattr(lockstep, "LOCKSTEP_STALL_S", 2.0)
     t0 = time.monotonic()
     with pytest.raises(GraphError, match="has not grown for 2 s") as info:
         run_graph(short, tmp_path, world=build_world(short, terrain=terrain), timeout_s=120)

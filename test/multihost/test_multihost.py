@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from terrain_mapping.graph import runner as graph
+from terrain_mapping.graph import processes
 from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
@@ -58,7 +58,7 @@ def run_across_hosts(bed: HostBed, scenario: Scenario, out: Path, *, fault=None,
     must be until the run is over).
     """
     out.mkdir(parents=True, exist_ok=True)
-    files = graph._params_files(scenario, out, scenario.scans)
+    files = processes._params_files(scenario, out, scenario.scans)
     env = bed.env(DOMAIN)
     bag = out / "bag"
     argv = [sys.executable, str(RECORD), str(bag), str(scenario.scans), scenario.mode, str(timeout_s)]
@@ -66,7 +66,7 @@ def run_across_hosts(bed: HostBed, scenario: Scenario, out: Path, *, fault=None,
     nodes = {
         name: bed.start(NODE_HOST[name], [sys.executable, "-m", module, "--ros-args", "--params-file",
                                           str(files[name])], env=env, log=out / f"{name}.log")
-        for name, module in graph._MODULES.items()
+        for name, module in processes._MODULES.items()
     }
     if fault is not None:
         fault(bed, bag)

@@ -404,12 +404,12 @@ def test_a_node_reading_the_scenarios_parameters_builds_its_preload_with_the_sam
 ):
     import yaml
 
-    from terrain_mapping.graph import runner as graph
+    from terrain_mapping.graph import processes
 
     # The map.* parameters a graph run with --processes gives the node, for a scenario with the key.
     noisy = scenario.with_overrides(terrain={"preload_error": {"sigma_m": 2.5, "correlation_m": 250.0,
                                                                "seed": 9}})
-    files = graph._params_files(noisy, tmp_path, noisy.scans)
+    files = processes._params_files(noisy, tmp_path, noisy.scans)
     (params,) = (v["ros__parameters"] for v in yaml.safe_load(files["terrain_mapper"].read_text()).values())
     overrides = [Parameter(k, value=v) for k, v in params.items() if k.startswith("map.")]
     reference = build_world(noisy)  # the preload of the pure loop (--no-ros) and of one-process graphs

@@ -103,14 +103,14 @@ def test_the_seed_defaults_to_zero_and_is_the_errors_own() -> None:
 
 
 def test_a_graph_run_in_processes_hands_the_error_to_the_mapper_node(tmp_path: Path) -> None:
-    from terrain_mapping.graph import runner as graph
+    from terrain_mapping.graph import processes
     from terrain_mapping.nodes.terrain_mapper import MapNodeConfig
     from terrain_mapping.run.scenario import load_scenario
 
     small = load_scenario(Path(__file__).resolve().parents[2] / "config" / "test_small.yaml")
 
     def map_params(scenario) -> dict[str, Any]:
-        files = graph._params_files(scenario, tmp_path / scenario.name, scenario.scans)
+        files = processes._params_files(scenario, tmp_path / scenario.name, scenario.scans)
         data = yaml.safe_load(files["terrain_mapper"].read_text())
         (params,) = (v["ros__parameters"] for v in data.values())
         return {k.removeprefix("map."): v for k, v in params.items() if k.startswith("map.")}

@@ -21,15 +21,15 @@ from rosgraph_msgs.msg import Clock
 from terrain_mapping_msgs.msg import AzimuthCommand
 
 from terrain_mapping.cli import EXIT_INTERRUPTED
-from terrain_mapping.graph.runner import (
+from terrain_mapping.graph.domain_watch import (
     FREE_DOMAIN_CANDIDATES,
     RECORDER_NODE,
     DomainWatch,
-    GraphError,
     domain_in_use,
     free_domain_id,
-    run_graph,
 )
+from terrain_mapping.graph.errors import GraphError
+from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.ros import topics
 from terrain_mapping.run.closed_loop import build_world
 

@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from terrain_mapping.cli import main
-from terrain_mapping.graph.runner import GraphError, run_graph
+from terrain_mapping.graph.errors import GraphError
+from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.ros import bag_types
 from terrain_mapping.run.closed_loop import build_world
 

@@ -26,18 +26,10 @@ from distributed import Client
 from terrain_mapping.domain.errors import ScenarioError
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
-from terrain_mapping.sweep.sweep import (
-    THREAD_ENV,
-    RunResult,
-    RunTask,
-    execute_run,
-    load_sweep_spec,
-    local_cluster,
-    plan_runs,
-    run_sweep,
-    spec_hash,
-    sweep_spec_from_mapping,
-)
+from terrain_mapping.sweep.cluster import THREAD_ENV, local_cluster
+from terrain_mapping.sweep.plan import RunResult, RunTask, execute_run, plan_runs, spec_hash
+from terrain_mapping.sweep.spec import load_sweep_spec, sweep_spec_from_mapping
+from terrain_mapping.sweep.sweep import run_sweep
 
 SCANS = 8
 RULES = ["replace", "fuse"]

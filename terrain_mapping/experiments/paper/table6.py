@@ -24,7 +24,7 @@ from typing import Any
 
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.experiments.case_figures import case_figures
-from terrain_mapping.experiments.paper import TABLE6
+from terrain_mapping.experiments.paper.published import TABLE6
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import Table, change_cells, fmt_seeds, truth_cells, truth_headers

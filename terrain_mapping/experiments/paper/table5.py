@@ -4,7 +4,7 @@ How the per-scan numbers are obtained. The run is the rough scenario
 (``config/experiments/synthetic_rough.yaml``, 1″ relief, a terrain per seed; uncertainty on, rule
 ``replace``) on the paper's truth (the unchanged DEM) with the mapper's ``warm_start`` off, so every
 scan's global model is a cold K sweep on the window, as in the paper. After each scan's mapper step (the
-closed loop's progress hook) the :class:`~terrain_mapping.experiments.nested_tap.NestedTap` reads the
+closed loop's progress hook) the :class:`~terrain_mapping.experiments.paper.nested_tap.NestedTap` reads the
 mapper's window and the refinement it just ran (``TerrainMapper.last_nested``: the global model, the
 spliced candidate whether adopted or not, and the sub-models), so every number is the mapper's own
 computation.
@@ -29,7 +29,7 @@ import numpy as np
 from radar_sim.scenario_terrain import ScenarioTerrain
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.domain.errors import ScenarioError
-from terrain_mapping.experiments.nested_tap import (
+from terrain_mapping.experiments.paper.nested_tap import (
     NestedModels,
     NestedScan,
     NestedTap,
@@ -37,7 +37,7 @@ from terrain_mapping.experiments.nested_tap import (
     delta_gamma,
     window_shape,
 )
-from terrain_mapping.experiments.paper import TABLE5
+from terrain_mapping.experiments.paper.published import TABLE5
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, truth_cells, truth_headers

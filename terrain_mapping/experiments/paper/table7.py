@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.domain.roughness import rms_roughness
-from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
+from terrain_mapping.experiments.paper.published import TABLE7, TABLE8, TERRAIN_REGIONS
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row, seed_stats
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, fmt_seeds, truth_cells, truth_headers

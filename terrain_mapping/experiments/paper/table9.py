@@ -26,7 +26,7 @@ import matplotlib
 import numpy as np
 
 from terrain_mapping.core.baselines import KMEANS_READINGS
-from terrain_mapping.experiments.paper import TABLE9
+from terrain_mapping.experiments.paper.published import TABLE9
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import (

@@ -1,14 +1,14 @@
 """The ``changes`` experiment: does the map repair the terrain that changed, and nothing else?
 
-Beyond the paper. For each terrain class (synthetic rough, moderate, smooth; the real Jacksboro DEM) and
-two preloads, **exact** (the source itself where nothing changed) and **noisy** (the source plus a
-correlated error, ``terrain.preload_error: {sigma_m: 2, correlation_m: 300}``), the scenario's three
-changes (a +25 m mound, a 15 m block, a −20 m pit) are flown over with the paper's ``replace``, ``fuse``
-without change regions (the rule before them, ``fuse_change_regions: false``) and ``fuse`` with them
+Beyond the paper. For each terrain class (synthetic rough, moderate, smooth; the real Jacksboro DEM) and two
+preloads, **exact** (the source itself where nothing changed) and **noisy** (the source plus a correlated
+error, ``terrain.preload_error: {sigma_m: 2, correlation_m: 300}``), the scenario's three changes (a +25 m
+mound, a 15 m block, a −20 m pit) are flown over with the paper's ``replace``, ``fuse`` without change
+regions (the rule before them, ``fuse_change_regions: false``) and ``fuse`` with them
 (:mod:`terrain_mapping.core.change_regions`); the same ``fuse`` runs also give the two oracles of
-:mod:`terrain_mapping.experiments.change_oracles`, the bounds of what the evidence allows. Then the same
-flights with **no change** at all, over every class and both preloads, count the change regions that
-appear where there is nothing to find.
+:mod:`terrain_mapping.experiments.beyond_paper.change_oracles`, the bounds of what the evidence allows. Then
+the same flights with **no change** at all, over every class and both preloads, count the change regions
+that appear where there is nothing to find.
 
 Scoring is against the truth, by where the terrain changed (``|truth − source| > 1 m`` at a post, the
 source being the preload less its error field), not by ``|truth − preload|``: with a noisy preload the
@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from terrain_mapping.core.change_regions import DESIGN_FALSE_REGIONS_PER_FLIGHT
-from terrain_mapping.experiments.change_oracles import footprint_oracle, per_post_oracle
-from terrain_mapping.experiments.fuse import TERRAINS
+from terrain_mapping.experiments.beyond_paper.change_oracles import footprint_oracle, per_post_oracle
+from terrain_mapping.experiments.beyond_paper.fuse import TERRAINS
 from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
 from terrain_mapping.experiments.seed_stats import seed_row
 from terrain_mapping.experiments.tables import Table, fmt_pm, fmt_seeds

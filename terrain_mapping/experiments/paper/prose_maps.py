@@ -5,7 +5,7 @@ Each function turns one experiment's ``summary.json`` into its paragraph: where 
 where we differ and why, and what the truth columns show. Every number of ours in the text comes from the
 summary, and every sentence stating a result of ours is paired with a claim on the numbers it rests on
 (:class:`~terrain_mapping.experiments.claims.Claims`); the paper's numbers come from
-:mod:`terrain_mapping.experiments.paper`.
+:mod:`terrain_mapping.experiments.paper.published`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import math
 from terrain_mapping.experiments.claims import Claims, Summary, row_of
 from terrain_mapping.experiments.claims import mean_of as _m
 from terrain_mapping.experiments.claims import within as _close
-from terrain_mapping.experiments.paper import TABLE6, TABLE9
+from terrain_mapping.experiments.paper.published import TABLE6, TABLE9
 
 __all__ = ["table6_prose", "table9_prose"]
 

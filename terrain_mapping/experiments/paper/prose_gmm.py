@@ -5,7 +5,7 @@ Each function turns one experiment's ``summary.json`` into its paragraph: where 
 where we differ and why, and what the truth columns show. Every number of ours in the text comes from the
 summary, and every sentence stating a result of ours is paired with a claim on the numbers it rests on
 (:class:`~terrain_mapping.experiments.claims.Claims`); the paper's numbers come from
-:mod:`terrain_mapping.experiments.paper`.
+:mod:`terrain_mapping.experiments.paper.published`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from terrain_mapping.experiments.claims import Claims, Row, Summary, row_of
 from terrain_mapping.experiments.claims import mean_of as _m
 from terrain_mapping.experiments.claims import num as _n
 from terrain_mapping.experiments.claims import std_of as _sd
-from terrain_mapping.experiments.paper import TABLE5, TABLE7, table8_mean_k
+from terrain_mapping.experiments.paper.published import TABLE5, TABLE7, table8_mean_k
 from terrain_mapping.experiments.seed_stats import TRUTH_KEYS
 
 __all__ = ["table5_prose", "table7_prose"]
