@@ -303,8 +303,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
+    from terrain_mapping.bag.reader import reading_around_damage
     from terrain_mapping.report.run_report import check_output_dir
-    from terrain_mapping.ros.bag_types import reading_around_damage
     from terrain_mapping.run.closed_loop import build_world
     from terrain_mapping.run.replay import replay_bag, scenario_from_bag
     from terrain_mapping.run.scenario import load_scenario

@@ -1,6 +1,7 @@
 """The house rules, checked on the code itself: floors import only downwards, contracts have one home.
 
-Floors, from the bottom: ``terrain_mapping.domain`` < ``.tiles`` < ``.core`` < ``.ros`` <
+Floors, from the bottom: ``terrain_mapping.domain`` < ``.tiles`` < ``.core`` < ``.ros`` < ``.bag`` (the
+bags use the ROS floor's topic names and QoS settings; nothing of ``.ros`` uses the bags) <
 (``terrain_mapping.nodes``, ``radar_sim``, ``scan_controller``: three rooms on one floor, none importing
 another) < ``.run`` < (``.report``, ``.graph``, ``.launch``, ``.sweep``: four rooms, none importing another)
 < ``.sortie`` < ``.experiments`` < ``terrain_mapping.cli``. A module
@@ -27,23 +28,24 @@ from terrain_mapping.ros import topics
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("terrain_mapping", "radar_sim", "scan_controller")
 
-#: (module prefix, floor, room). Longest prefix wins; one room per package on the shared floor 3.
+#: (module prefix, floor, room). Longest prefix wins; one room per package on the shared floors 5 and 7.
 FLOORS: tuple[tuple[str, int, str], ...] = (
     ("terrain_mapping.domain", 0, "domain"),
     ("terrain_mapping.tiles", 1, "tiles"),
     ("terrain_mapping.core", 2, "core"),
     ("terrain_mapping.ros", 3, "ros"),
-    ("terrain_mapping.nodes", 4, "nodes"),
-    ("radar_sim", 4, "radar_sim"),
-    ("scan_controller", 4, "scan_controller"),
-    ("terrain_mapping.run", 5, "run"),
-    ("terrain_mapping.report", 6, "report"),
-    ("terrain_mapping.graph", 6, "graph"),
-    ("terrain_mapping.launch", 6, "launch"),
-    ("terrain_mapping.sweep", 6, "sweep"),
-    ("terrain_mapping.sortie", 7, "sortie"),
-    ("terrain_mapping.experiments", 8, "experiments"),
-    ("terrain_mapping.cli", 9, "cli"),
+    ("terrain_mapping.bag", 4, "bag"),
+    ("terrain_mapping.nodes", 5, "nodes"),
+    ("radar_sim", 5, "radar_sim"),
+    ("scan_controller", 5, "scan_controller"),
+    ("terrain_mapping.run", 6, "run"),
+    ("terrain_mapping.report", 7, "report"),
+    ("terrain_mapping.graph", 7, "graph"),
+    ("terrain_mapping.launch", 7, "launch"),
+    ("terrain_mapping.sweep", 7, "sweep"),
+    ("terrain_mapping.sortie", 8, "sortie"),
+    ("terrain_mapping.experiments", 9, "experiments"),
+    ("terrain_mapping.cli", 10, "cli"),
 )
 #: The package's own ``__init__`` sits on no floor and may import nothing of the project.
 TOP = "terrain_mapping"
@@ -267,7 +269,8 @@ def ros_free_modules() -> list[str]:
 
 def test_every_module_but_the_nodes_and_the_graph_runner_imports_without_rclpy():
     modules = ros_free_modules()
-    assert {"terrain_mapping.ros.conversions", "terrain_mapping.ros.topics", "terrain_mapping.core.gmm",
+    assert {"terrain_mapping.ros.conversions", "terrain_mapping.ros.topics", "terrain_mapping.bag",
+            "terrain_mapping.bag.reader", "terrain_mapping.bag.writer", "terrain_mapping.core.gmm",
             "radar_sim.radar", "scan_controller.policy", "terrain_mapping.run.closed_loop"} <= set(modules)
     report = _probe(modules)
     offenders = [name for name, has_rclpy in report if has_rclpy]

@@ -4,7 +4,7 @@
 graph (:data:`~terrain_mapping.ros.topics.TOPIC_TYPES`, named as resolved in the run's namespace:
 ``/radar/scan``, or ``/uav1/radar/scan`` under ``/uav1``), each with message encoding ``cdr`` and a
 ``ros2msg`` schema whose text is the full definition the bags embed
-(:func:`~terrain_mapping.ros.bag_types.message_definition`). Messages are forwarded as the CDR bytes
+(:func:`~terrain_mapping.bag.typestore.message_definition`). Messages are forwarded as the CDR bytes
 they arrived in, never decoded and encoded again, so Foxglove shows what the bag records.
 
 Two feeds:
@@ -49,10 +49,10 @@ from foxglove.messages import PackedElementField, PackedElementFieldNumericType,
 from foxglove.websocket import ServerListener
 from numpy.typing import NDArray
 
+from terrain_mapping.bag.typestore import message_definition
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import message_definition
 
 if TYPE_CHECKING:
     from rclpy.node import Node

@@ -2,12 +2,12 @@
 
 Messages are read with rosbags (MCAP or SQLite rosbag2 directories, or a bare ``.mcap`` file) and
 published as the CDR bytes stored in the bag, on publishers of the recorded types, so no decoding happens
-on the way. The bag is checked as it is opened (:func:`~terrain_mapping.ros.bag_types.open_bag`): a bag
+on the way. The bag is checked as it is opened (:func:`~terrain_mapping.bag.reader.open_bag`): a bag
 whose checksums show damage is refused before anything is published, unless ``skip_damaged``.
 
 Each topic is published with the QoS the bag recorded as offered (``offered_qos_profiles``, adapted as
 rosbag2's player does when several publishers were recorded: see
-:func:`~terrain_mapping.ros.bag_types.recorded_qos`), so a latched topic stays latched for late joiners;
+:func:`~terrain_mapping.bag.metadata.recorded_qos`), so a latched topic stays latched for late joiners;
 a bag that recorded none gets the graph's publisher profile of the topic. A best-effort topic
 (``radar/points`` of the project's bags) is played best effort: a reader that falls behind loses some.
 
@@ -32,8 +32,9 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 
+from terrain_mapping.bag.metadata import recorded_qos
+from terrain_mapping.bag.reader import iter_raw_messages, open_bag
 from terrain_mapping.domain.errors import BagError
-from terrain_mapping.ros.bag_types import iter_raw_messages, open_bag, recorded_qos
 from terrain_mapping.ros.node_main import quietly
 from terrain_mapping.ros.topics import (
     ROOT_NAMESPACE,

@@ -1,7 +1,7 @@
 """Record ROS topics to a rosbag2 directory (MCAP storage, format version 9) with raw subscriptions.
 
 There is no rosbag2 in the PyPI ROS wheels, so this is the project's ``ros2 bag record``: rclpy raw
-subscriptions hand over the CDR bytes as received, and :class:`~terrain_mapping.ros.bag_types.BagWriter`
+subscriptions hand over the CDR bytes as received, and :class:`~terrain_mapping.bag.writer.BagWriter`
 (rosbags' rosbag2 writer over a checksummed MCAP storage) writes them untouched, each message to disk as
 it arrives. The project's message types and ``grid_map_msgs`` (which rosbags' Jazzy store lacks) are
 registered from their ``.msg`` files so the bag carries their full definitions (Foxglove and
@@ -42,7 +42,9 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
-from terrain_mapping.ros.bag_types import BagWriteError, BagWriter, offered_qos, project_typestore
+from terrain_mapping.bag.metadata import offered_qos
+from terrain_mapping.bag.typestore import project_typestore
+from terrain_mapping.bag.writer import BagWriteError, BagWriter
 from terrain_mapping.ros.topics import (
     CLOCK,
     ROOT_NAMESPACE,

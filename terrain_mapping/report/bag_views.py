@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.domain.frames import MAP_FRAME, RigidTransform
 from terrain_mapping.domain.metric_grid import MetricGrid
 from terrain_mapping.report.figures import new_figure, save_figure
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import stamp_seconds, transforms_from_msg
 from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 

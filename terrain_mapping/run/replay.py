@@ -30,10 +30,10 @@ import yaml
 
 from scan_controller.policy import AzimuthDecision, make_policy
 from scan_controller.stats_input import controller_input
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.domain.errors import BagError, ConversionError, TerrainMappingError
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import radar_scan_from_msg
 from terrain_mapping.ros.diagnostics import (
     REASON_CORE,

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.core.elevation_map import MapUpdates
 from terrain_mapping.core.mapper import ScanResult
 from terrain_mapping.core.point_filter import PointFilter
@@ -28,7 +29,6 @@ from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.domain.errors import BagError, ConversionError
 from terrain_mapping.domain.radar_scan import RadarScanData
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import (
     elevation_grid_to_layers,
     map_updates_from_msg,

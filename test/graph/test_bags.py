@@ -15,6 +15,10 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 from terrain_mapping_msgs.msg import ElevationGrid, MapperStats
 
+from terrain_mapping.bag.metadata import offered_qos
+from terrain_mapping.bag.reader import open_bag
+from terrain_mapping.bag.typestore import project_typestore
+from terrain_mapping.bag.writer import BagWriter
 from terrain_mapping.core.scan_stats import STATS_FIELDS
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.domain.frames import ecef_of_geodetic
@@ -22,7 +26,6 @@ from terrain_mapping.domain.sim_time import seconds_to_ns
 from terrain_mapping.graph.player import BagPlayer
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import BagWriter, offered_qos, open_bag, project_typestore
 from terrain_mapping.ros.conversions import elevation_grid_to_layers, stamp_seconds, transforms_from_msg
 from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 from terrain_mapping.run.closed_loop import build_world

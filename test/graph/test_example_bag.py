@@ -12,7 +12,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from terrain_mapping.ros.bag_types import open_bag
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.run.closed_loop import build_world
 from terrain_mapping.run.replay import replay_bag, scenario_from_bag
 

@@ -27,6 +27,7 @@ from websockets.sync.client import ClientConnection, connect
 
 from scan_controller.policy import AzimuthDecision
 from terrain_mapping import cli
+from terrain_mapping.bag.typestore import message_definition
 from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
 from terrain_mapping.domain.geo import MapFrame
 from terrain_mapping.domain.post_grid import PostGrid
@@ -41,7 +42,6 @@ from terrain_mapping.graph.foxglove_live import (
 )
 from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import message_definition
 from terrain_mapping.ros.conversions import grid_region_georef, layers_to_elevation_grid, tf_message
 from terrain_mapping.run.closed_loop import build_world
 from terrain_mapping.run.replay import ReplayedScan

@@ -21,9 +21,9 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.graph import runner as graph
 from terrain_mapping.graph.runner import GraphError, run_graph
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
 

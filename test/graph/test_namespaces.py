@@ -23,11 +23,11 @@ from radar_sim.flight import Flight
 from radar_sim.node import RadarSimNode, SimConfig
 from radar_sim.scenario_terrain import parse_flight
 from scan_controller.node import ScanControllerNode
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.graph.runner import run_graph
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import mapper_stats_msg, scan_stats_from_msg
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.replay import replay_bag, scenario_from_bag

@@ -8,9 +8,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.graph.recorder import BagRecorder
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import open_bag
 
 from ..ros_helpers import ros_session, spin_until
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.graph import runner as graph
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
 from terrain_mapping.run.run_record import run_record_from_bag

@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
+from terrain_mapping.bag.metadata import offered_qos
+from terrain_mapping.bag.typestore import project_typestore
+from terrain_mapping.bag.writer import BagWriter
 from terrain_mapping.domain.errors import BagError
 from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
 from terrain_mapping.domain.geo import MapFrame
@@ -19,7 +22,6 @@ from terrain_mapping.report.bag_views import (
     render_bag_views,
 )
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import BagWriter, offered_qos, project_typestore
 from terrain_mapping.ros.conversions import tf_message
 from terrain_mapping.ros.grid_map_conversions import grid_map_msg
 

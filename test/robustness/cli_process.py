@@ -17,8 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.graph.runner import FREE_DOMAIN_CANDIDATES, free_domain_id
-from terrain_mapping.ros.bag_types import open_bag
 
 from ..helpers import REPO, SMALL
 

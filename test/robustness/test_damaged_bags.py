@@ -15,16 +15,12 @@ import yaml
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
+from terrain_mapping.bag.checks import check_bag
+from terrain_mapping.bag.reader import DamagedBagError, open_bag, reading_around_damage
+from terrain_mapping.bag.typestore import project_typestore
+from terrain_mapping.bag.writer import BagWriter
 from terrain_mapping.cli import main
 from terrain_mapping.domain.errors import BagError
-from terrain_mapping.ros.bag_types import (
-    BagWriter,
-    DamagedBagError,
-    check_bag,
-    open_bag,
-    project_typestore,
-    reading_around_damage,
-)
 from terrain_mapping.run.closed_loop import build_world
 from terrain_mapping.run.replay import replay_bag, scenario_from_bag
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from terrain_mapping.bag import writer as bag_writer
 from terrain_mapping.cli import main
 from terrain_mapping.graph.runner import GraphError, run_graph
-from terrain_mapping.ros import bag_types
 from terrain_mapping.run.closed_loop import build_world
 
 from .. import bag_topics
@@ -114,7 +114,7 @@ def test_a_write_error_during_the_run_stops_it_and_closes_the_bag_at_the_last_me
     scenario, terrain, tmp_path, monkeypatch
 ):
     """A writer that fails halfway through its 200th message, as a full disk would (no root needed)."""
-    real = bag_types._pwrite_all
+    real = bag_writer._pwrite_all
     calls = {"messages": 0}
 
     def failing(fd: int, data: bytes, offset: int) -> None:
@@ -125,11 +125,11 @@ def test_a_write_error_during_the_run_stops_it_and_closes_the_bag_at_the_last_me
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         real(fd, data, offset)
 
-    monkeypatch.setattr(bag_types, "_pwrite_all", failing)
+    monkeypatch.setattr(bag_writer, "_pwrite_all", failing)
     with pytest.raises(GraphError, match="No space left on device") as info:
         run_graph(scenario.with_overrides(scans=400), tmp_path, world=build_world(scenario, terrain=terrain),
                   timeout_s=120)
     assert "closed at its last complete message" in str(info.value)
-    monkeypatch.setattr(bag_types, "_pwrite_all", real)
+    monkeypatch.setattr(bag_writer, "_pwrite_all", real)
     read = read_whole_bag(tmp_path / "bag")
     assert sum(read.values()) == 199

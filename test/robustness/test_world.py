@@ -10,8 +10,8 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from radar_sim.node import RadarSimNode, SimConfig
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.ros.conversions import radar_scan_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import REASON_MAP_ORIGIN
 from terrain_mapping.run.closed_loop import build_world

@@ -9,10 +9,10 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 
+from terrain_mapping.bag.typestore import project_typestore
 from terrain_mapping.domain.errors import ConversionError
 from terrain_mapping.domain.frames import base_to_radar, earth_to_map, map_to_base
 from terrain_mapping.domain.geo import MapFrame
-from terrain_mapping.ros.bag_types import project_typestore
 from terrain_mapping.ros.conversions import navsat_fix_msg, stamp_seconds, tf_message, transforms_from_msg
 
 FRAME = MapFrame(36.30292, -84.24583)

@@ -11,9 +11,9 @@ from mcap_ros2.decoder import generate_dynamic
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float32MultiArray, Header, MultiArrayDimension
 
+from terrain_mapping.bag.typestore import message_definition, project_typestore
 from terrain_mapping.domain.errors import ConversionError
 from terrain_mapping.domain.metric_grid import MetricGrid
-from terrain_mapping.ros.bag_types import message_definition, project_typestore
 from terrain_mapping.ros.grid_map_conversions import grid_map_msg, grid_map_to_layers
 
 GEOMETRY = MetricGrid(center_x=1000.0, center_y=-500.0, resolution=25.0, rows=4, cols=3)

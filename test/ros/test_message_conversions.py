@@ -14,12 +14,12 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from scan_controller.policy import AzimuthDecision
+from terrain_mapping.bag.typestore import project_typestore
 from terrain_mapping.core.elevation_map import MapUpdates
 from terrain_mapping.core.scan_stats import STATS_FIELDS, ScanStats
 from terrain_mapping.domain.errors import ConversionError
 from terrain_mapping.domain.radar_scan import POINT_DTYPE, RadarScanData
 from terrain_mapping.ros import topics
-from terrain_mapping.ros.bag_types import project_typestore
 from terrain_mapping.ros.conversions import (
     azimuth_command_msg,
     grid_update_msg,

@@ -284,8 +284,8 @@ def _store_arrays(folder: Path) -> dict[str, np.ndarray]:
 
 def test_the_lockstep_graph_flies_a_sortie_to_the_map_the_pure_loop_makes(tiles: dict[str, Path],
                                                                          tmp_path: Path) -> None:
+    from terrain_mapping.bag.reader import open_bag
     from terrain_mapping.domain.frames import earth_to_map
-    from terrain_mapping.ros.bag_types import open_bag
     from terrain_mapping.sortie.fly import run_sortie_graph
 
     from .. import bag_topics

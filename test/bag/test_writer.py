@@ -7,8 +7,13 @@ import tracemalloc
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from terrain_mapping.ros import bag_types, topics
-from terrain_mapping.ros.bag_types import BagWriter, check_bag, offered_qos, open_bag, project_typestore
+from terrain_mapping.bag import checks
+from terrain_mapping.bag.checks import check_bag
+from terrain_mapping.bag.metadata import offered_qos
+from terrain_mapping.bag.reader import open_bag
+from terrain_mapping.bag.typestore import project_typestore
+from terrain_mapping.bag.writer import BagWriter
+from terrain_mapping.ros import topics
 
 
 def _writer(path):
@@ -62,7 +67,7 @@ def test_checking_a_bag_reads_it_block_by_block_not_into_memory_whole(tmp_path, 
     for t in range(800):  # 8 MB of data section
         writer.write(conn, t, raw)
     writer.close()
-    monkeypatch.setattr(bag_types, "_CRC_BLOCK", 1 << 20)
+    monkeypatch.setattr(checks, "_CRC_BLOCK", 1 << 20)
     tracemalloc.start()
     try:
         check = check_bag(tmp_path / "bag")
