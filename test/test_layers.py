@@ -269,9 +269,10 @@ def ros_free_modules() -> list[str]:
 
 def test_every_module_but_the_nodes_and_the_graph_runner_imports_without_rclpy():
     modules = ros_free_modules()
-    assert {"terrain_mapping.ros.conversions", "terrain_mapping.ros.topics", "terrain_mapping.bag",
-            "terrain_mapping.bag.reader", "terrain_mapping.bag.writer", "terrain_mapping.core.gmm",
-            "radar_sim.radar", "scan_controller.policy", "terrain_mapping.run.closed_loop"} <= set(modules)
+    assert {"terrain_mapping.ros.conversions", "terrain_mapping.ros.conversions.radar_scan",
+            "terrain_mapping.ros.topics", "terrain_mapping.bag", "terrain_mapping.bag.reader",
+            "terrain_mapping.bag.writer", "terrain_mapping.core.gmm", "radar_sim.radar",
+            "scan_controller.policy", "terrain_mapping.run.closed_loop"} <= set(modules)
     report = _probe(modules)
     offenders = [name for name, has_rclpy in report if has_rclpy]
     assert not offenders, f"{offenders[0]} imports rclpy (only {', '.join(RCLPY_ALLOWED)} may)"

@@ -1,9 +1,9 @@
 """What the mapper did with one scan: the per-scan statistics, one type from the core to the controller.
 
 :class:`ScanStats` is what :meth:`TerrainMapper.process_scan <terrain_mapping.core.mapper.TerrainMapper>`
-returns, what ``terrain_mapping_msgs/MapperStats`` carries field for field (the conversions module maps
-one onto the other by these field names), what the run record keeps per scan and what the scan
-controller reads. Its field names are the message's.
+returns, what ``terrain_mapping_msgs/MapperStats`` carries field for field
+(:mod:`terrain_mapping.ros.conversions.mapper_stats` maps one onto the other by these field names), what
+the run record keeps per scan and what the scan controller reads. Its field names are the message's.
 
 Sentinels. A scan without a fitted model (too few window points, an empty scan, a baseline method) is
 still a valid scan and its stats hold no NaN: ``k_global = k_final = 0`` (``kmeans_k`` for the K-means

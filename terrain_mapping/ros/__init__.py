@@ -1,6 +1,6 @@
 """ROS glue: topic names, message types and QoS roles (:mod:`.topics`), every message conversion
-(:mod:`.conversions`), ROS parameters from config dataclasses (:mod:`.params`) and the node skeleton
-(:mod:`.node_main`). Imports the domain and core floors; the bags (:mod:`terrain_mapping.bag`) are the
-floor above."""
+(:mod:`.conversions`, one module per message family), ROS parameters from config dataclasses
+(:mod:`.params`) and the node skeleton (:mod:`.node_main`). Imports the domain and core floors; the bags
+(:mod:`terrain_mapping.bag`) are the floor above."""
 
 __all__: list[str] = []

@@ -15,7 +15,7 @@ from terrain_mapping.domain.sim_time import (
     parse_start_time,
     seconds_to_ns,
 )
-from terrain_mapping.ros.conversions import _set_stamp, stamp_seconds
+from terrain_mapping.ros.conversions.stamps import _set_stamp, stamp_seconds
 
 
 def test_the_default_start_is_2025_01_01_utc():
