@@ -24,7 +24,7 @@ from terrain_mapping.sortie.moving_world import MovingWorld, window_grid
 from terrain_mapping.tiles.layer_store import CHANGE_LAYER_NAMES, LAYER_NAMES, TileLayerStore
 from terrain_mapping.tiles.tile_cache import TileCache
 
-from ..domain.tiles import mosaic, mosaic_dem, write_dted_tiles
+from ..tiles.tiles import mosaic, mosaic_dem, write_dted_tiles
 
 SOUTH, WEST = 36, -85  # the mosaic: 2 x 2 cells, corner at (37 N, 84 W)
 
