@@ -21,11 +21,11 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from terrain_mapping.bag.reader import open_bag
 from terrain_mapping.graph import lockstep, processes
 from terrain_mapping.graph import runner as graph
 from terrain_mapping.graph.errors import GraphError
 from terrain_mapping.graph.runner import run_graph
-from terrain_mapping.ros.bag_types import open_bag
 from terrain_mapping.run.closed_loop import build_world, run_closed_loop
 from terrain_mapping.run.metrics import compute_metrics
 
