@@ -97,7 +97,8 @@ def averaging_update(emap: ElevationMap, scan_id: int, *, rows: NDArray[np.int64
 def nearest_centre(points: NDArray[np.float64], centres: NDArray[np.float64]) -> NDArray[np.int64]:
     """Index of the nearest centre (Euclidean, lowest index on ties) for each point, shape (N,)."""
     d2 = ((np.asarray(points)[:, None, :] - np.asarray(centres)[None, :, :]) ** 2).sum(axis=2)
-    return np.argmin(d2, axis=1).astype(np.int64)
+    nearest: NDArray[np.int64] = np.argmin(d2, axis=1).astype(np.int64)
+    return nearest
 
 
 def kmeans_features(window_xyz: NDArray[np.float64], reading: KmeansReading) -> NDArray[np.float64]:

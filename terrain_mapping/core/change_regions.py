@@ -439,7 +439,8 @@ class ChangeRegions:
         else:
             k = self._k1_sq if squared else self._k1
         y = ndimage.correlate1d(x, k, axis=0, mode="constant", cval=0.0)
-        return ndimage.correlate1d(y, k, axis=1, mode="constant", cval=0.0)
+        out: NDArray[np.float64] = ndimage.correlate1d(y, k, axis=1, mode="constant", cval=0.0)
+        return out
 
     def _decide(self, crop: tuple[int, int, int, int], box: tuple[int, int, int, int]
                 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], bool]:
@@ -625,8 +626,8 @@ class ChangeRegions:
         kern = self._ke[self._reach + off]
         rows_in = (lr[:, None] + off[None, :] >= 0) & (lr[:, None] + off[None, :] < shape[0])
         cols_in = (lc[:, None] + off[None, :] >= 0) & (lc[:, None] + off[None, :] < shape[1])
-        own = ((_row_mass(pts) * kern * rows_in).sum(axis=1) * (_col_mass(pts) * kern * cols_in).sum(axis=1)
-               / q)
+        own: NDArray[np.float64] = ((_row_mass(pts) * kern * rows_in).sum(axis=1)
+                                    * (_col_mass(pts) * kern * cols_in).sum(axis=1) / q)
         rest_w = kw[lr, lc] - own
         ok = rest_w > 1e-9 * np.maximum(kw[lr, lc], 1e-300)
         rest = np.where(ok, (ks[lr, lc] - own * r) / np.where(ok, rest_w, 1.0), 0.0)

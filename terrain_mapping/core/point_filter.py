@@ -24,10 +24,12 @@ from terrain_mapping.domain.radar_scan import POINT_FIELDS
 __all__ = ["CellLookup", "FilteredScan", "FractionalLookup", "PointFilter", "point_columns"]
 
 #: ``cell_lookup(x, y) -> (rows, cols, inside)`` for map-frame metres (``PostGrid.cells_of_xy``).
-CellLookup = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray, NDArray, NDArray]]
+CellLookup = Callable[[NDArray[np.float64], NDArray[np.float64]],
+                      tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]]
 #: ``fractional_lookup(x, y) -> (rf, cf)``: fractional row and column, post ``(r, c)`` at exactly
 #: ``(r, c)`` (``PostGrid.fractional_cells_of_xy``).
-FractionalLookup = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray, NDArray]]
+FractionalLookup = Callable[[NDArray[np.float64], NDArray[np.float64]],
+                            tuple[NDArray[np.float64], NDArray[np.float64]]]
 
 
 def point_columns(points: object) -> list[NDArray[np.float64]]:

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from terrain_mapping.core import gmm, gmm_kernels, kmeans_kernels
 from terrain_mapping.core.gmm import GaussianMixtureModel, _Points, fit_gmm, fit_gmm_sweep, kmeans
@@ -51,13 +52,14 @@ ENTRY_KERNELS = (
 )
 
 
-def _synthetic_window(n: int, seed: int = 0) -> np.ndarray:
+def _synthetic_window(n: int, seed: int = 0) -> NDArray[np.float64]:
     """Terrain-like points, shape (n, 3), map frame metres: two slopes at a few kilometres' offset."""
     rng = np.random.default_rng(seed)
     x = rng.uniform(2000.0, 6000.0, n)
     y = rng.uniform(-800.0, 800.0, n)
     z = np.where(x > 4000.0, 650.0 + 0.02 * x, 400.0 + 0.05 * x) + rng.normal(0.0, 8.0, n)
-    return np.c_[x, y, z]
+    pts: NDArray[np.float64] = np.c_[x, y, z]
+    return pts
 
 
 @functools.cache
@@ -84,7 +86,7 @@ def warm_up() -> float:
     return seconds
 
 
-def _other_float32_em(pts: np.ndarray, model: GaussianMixtureModel) -> None:
+def _other_float32_em(pts: NDArray[np.float64], model: GaussianMixtureModel) -> None:
     """One iteration of the float32 EM loop the sweep did not run (:data:`.gmm.SQUAREM` selects
     one): a benchmark or test that switches it then compiles nothing either."""
     p = _Points(pts)

@@ -98,7 +98,7 @@ def roughness_windows(dem: DemRaster, window_m: float = WINDOW_M) -> NDArray[np.
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = hz.sum(axis=(1, 3)) / n
         dev = np.where(valid, h - mean[:, None, :, None], 0.0)
-        sigma = np.sqrt((dev * dev).sum(axis=(1, 3)) / n)
+        sigma: NDArray[np.float64] = np.sqrt((dev * dev).sum(axis=(1, 3)) / n)
     sigma[n < 0.5 * wr * wc] = np.nan
     return sigma
 

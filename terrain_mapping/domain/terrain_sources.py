@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import scipy.fft
 from affine import Affine
+from numpy.typing import NDArray
 from rasterio.crs import CRS
 
 from terrain_mapping.domain.dem import DemRaster, read_dem
@@ -85,7 +86,7 @@ def jacksboro_sample() -> DemRaster:
 
 def _spectral_field(
     rows: int, cols: int, *, dy_m: float, dx_m: float, corr_m: float, hurst: float, rng: np.random.Generator
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     # Gaussian random field with a von Kármán spectrum P(k) ∝ (1 + (kL)²)^-(H+1): fractal below L,
     # flat (uncorrelated large features) above it. Generated on a larger fast-FFT grid and cropped so
     # the terrain does not wrap around at the edges.
@@ -98,7 +99,8 @@ def _spectral_field(
     white = rng.standard_normal((pr, pc))
     field = scipy.fft.irfft2(scipy.fft.rfft2(white) * amp, s=(pr, pc))
     field = field[:rows, :cols]
-    return (field - field.mean()) / field.std()
+    standard: NDArray[np.float64] = (field - field.mean()) / field.std()
+    return standard
 
 
 def synthetic_terrain(kind: str, seed: int = 0) -> DemRaster:
