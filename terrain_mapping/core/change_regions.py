@@ -76,7 +76,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.special import ndtr
+
+from terrain_mapping.core.post_projection import (
+    FOOTPRINT_RADIUS,
+    PostEvidence,
+    col_masses,
+    nearest_half_up,
+    row_masses,
+    spread_points,
+)
 
 __all__ = [
     "DESIGN_FALSE_REGIONS_PER_FLIGHT", "ChangeConfig", "ChangeRegions", "RegionChanges", "RegionSummary",
@@ -86,11 +94,6 @@ __all__ = [
 #: terrain whose errors are as stated (see the module docstring for the count behind it).
 DESIGN_FALSE_REGIONS_PER_FLIGHT = 0.01
 
-#: Posts each way over which a point's footprint is spread (5 × 5): σ_h/√2 is at most ~0.7 posts for the
-#: points the filter keeps (σ_v < 17 m, σ_h ≈ 17 m at 5 km), so the cut-off is beyond 3σ.
-_FOOTPRINT_RADIUS = 2
-#: Columns of a stored point: position (2), residual, q, row masses (5), column masses (5).
-_NCOL = 4 + 2 * (2 * _FOOTPRINT_RADIUS + 1)
 #: The kernel's reach, in multiples of its σ (scipy's default truncation is 4).
 _KERNEL_TRUNCATE = 3.0
 
@@ -200,66 +203,9 @@ class RegionSummary:
         return out.reshape(self.shape)
 
 
-class _PointStore:
-    """Every point the estimator took, bucketed by the 32 × 32-post chunk of its nearest post.
-
-    Columns (:data:`_NCOL`): fractional row and column, residual (m), its variance q (m²), then the
-    footprint's mass over the 5 rows and the 5 columns around its nearest post (computed once, in
-    :meth:`ChangeRegions.add`). A region is confirmed and estimated from its own points
-    (:meth:`ChangeRegions._region_estimates`), which the per-post sums cannot give: an outlier is only
-    told from the rest by looking at the points.
-    """
-
-    CHUNK = 32
-
-    def __init__(self) -> None:
-        self._chunks: dict[tuple[int, int], list[NDArray[np.float64]]] = {}
-
-    def add(self, cols: NDArray[np.float64]) -> None:
-        """Add points, ``cols`` shape (n, :data:`_NCOL`) in the column order above."""
-        if not cols.shape[0]:
-            return
-        key_r = np.floor(_nearest(cols[:, 0]) / self.CHUNK).astype(np.int64)
-        key_c = np.floor(_nearest(cols[:, 1]) / self.CHUNK).astype(np.int64)
-        order = np.lexsort((key_c, key_r))
-        key_r, key_c, cols = key_r[order], key_c[order], cols[order]
-        starts = np.flatnonzero(np.r_[True, (key_r[1:] != key_r[:-1]) | (key_c[1:] != key_c[:-1])])
-        for a, b in zip(starts, np.r_[starts[1:], key_r.size], strict=True):
-            self._chunks.setdefault((int(key_r[a]), int(key_c[a])), []).append(cols[a:b])
-
-    def gather(self, r0: int, r1: int, *, c0: int, c1: int) -> NDArray[np.float64]:
-        """The points whose nearest post lies in rows ``[r0, r1)``, columns ``[c0, c1)``, shape (m, _NCOL)."""
-        parts = []
-        for kr in range(r0 // self.CHUNK, (r1 - 1) // self.CHUNK + 1):
-            for kc in range(c0 // self.CHUNK, (c1 - 1) // self.CHUNK + 1):
-                chunk = self._chunks.get((kr, kc))
-                if not chunk:
-                    continue
-                if len(chunk) > 1:  # consolidate, so that a chunk read again is one array
-                    chunk[:] = [np.concatenate(chunk)]
-                parts.append(chunk[0])
-        if not parts:
-            return np.empty((0, _NCOL))
-        pts = np.concatenate(parts)
-        nr, nc = _nearest(pts[:, 0]), _nearest(pts[:, 1])
-        return pts[(nr >= r0) & (nr < r1) & (nc >= c0) & (nc < c1)]
-
-    def moved(self, offset: tuple[int, int], shape: tuple[int, int]) -> _PointStore:
-        """The points on a window at ``offset`` (post ``(r, c)`` new is ``(r + dr, c + dc)`` old) of
-        ``shape``; points whose nearest post leaves it are dropped."""
-        out = _PointStore()
-        parts = [a for chunk in self._chunks.values() for a in chunk]
-        if parts:
-            pts = np.concatenate(parts)
-            pts[:, 0] -= offset[0]
-            pts[:, 1] -= offset[1]
-            nr, nc = _nearest(pts[:, 0]), _nearest(pts[:, 1])
-            out.add(pts[(nr >= 0) & (nr < shape[0]) & (nc >= 0) & (nc < shape[1])])
-        return out
-
-
-class ChangeRegions:
-    """Per-post evidence of change against a preload, and the change regions it supports.
+class ChangeRegions(PostEvidence):
+    """Per-post evidence of change against a preload (:class:`PostEvidence`: :meth:`add` takes the
+    points), and the change regions it supports.
 
     Parameters
     ----------
@@ -278,13 +224,9 @@ class ChangeRegions:
 
     def __init__(self, preload: NDArray[np.floating], config: ChangeConfig | None = None, *,
                  write_tol_m: float = 0.05) -> None:
+        super().__init__(preload)
         self.config = config or ChangeConfig()
-        self._preload = np.asarray(preload, dtype=np.float32)
         shape = self._preload.shape
-        self.w = np.zeros(shape)
-        self.s = np.zeros(shape)
-        self.w2 = np.zeros(shape)
-        self.count = np.zeros(shape)
         self.n_eff = np.zeros(shape, dtype=np.float32)
         self.z = np.zeros(shape, dtype=np.float32)
         self.region = np.zeros(shape, dtype=np.int32)
@@ -292,7 +234,6 @@ class ChangeRegions:
         self._estimate_var = np.full(shape, np.nan, dtype=np.float32)
         self._write_tol = float(write_tol_m)
         self._next_label = 1
-        self._dirty: list[int] | None = None  # [r0, r1, c0, c1] of the evidence added since the last look
         h = self.config.kernel_posts
         self._reach = math.ceil(_KERNEL_TRUNCATE * h)
         # The squared normalised kernel is a Gaussian of σ h/√2 scaled by Σk² (1/(4πh²) in the continuum);
@@ -310,86 +251,6 @@ class ChangeRegions:
         #: Regions found and withdrawn so far (a region that merges is not withdrawn).
         self.regions_found = 0
         self.regions_withdrawn = 0
-        self._points = _PointStore()
-        #: When a list, :meth:`add` appends each call's ``(nearest post (flat), residual, q)`` arrays to it:
-        #: the raw evidence, for the experiments' oracles (off by default: it grows with the flight).
-        self.point_log: list[tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]] | None = None
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        r, c = self._preload.shape
-        return int(r), int(c)
-
-    # -- evidence -------------------------------------------------------------------------------------
-    def add(self, frac_rows: NDArray[np.float64], frac_cols: NDArray[np.float64], *,
-            residual: NDArray[np.float64], q: NDArray[np.float64], sigma_rows: NDArray[np.float64],
-            sigma_cols: NDArray[np.float64]) -> None:
-        """Add points' residuals against the preload, spread over the posts they may lie on.
-
-        Parameters
-        ----------
-        frac_rows, frac_cols : ndarray, shape (n,)
-            Fractional post position of each point (post ``(r, c)`` at exactly ``(r, c)``).
-        residual : ndarray, shape (n,)
-            ``ẑ − P(x̂)``, metres.
-        q : ndarray, shape (n,)
-            Its variance, m² (> 0).
-        sigma_rows, sigma_cols : ndarray, shape (n,)
-            1-σ of the point's true position along rows and columns, in posts (0: exactly where reported).
-        """
-        finite = (np.isfinite(frac_rows) & np.isfinite(frac_cols) & np.isfinite(residual) & np.isfinite(q)
-                  & (q > 0) & np.isfinite(sigma_rows) & np.isfinite(sigma_cols))
-        if not finite.all():  # the sums would keep a NaN forever
-            frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols = (
-                a[finite] for a in (frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols))
-        n = residual.shape[0]
-        if n == 0:
-            return
-        rows, cols = self.shape
-        r0 = _nearest(frac_rows).astype(np.int64)
-        c0 = _nearest(frac_cols).astype(np.int64)
-        # Points whose nearest post is off the map or has no preload are not kept: the sums, the store
-        # and the box of new evidence all hold the same points.
-        on_map = (r0 >= 0) & (r0 < rows) & (c0 >= 0) & (c0 < cols)
-        on_map[on_map] &= np.isfinite(self._preload[r0[on_map], c0[on_map]])
-        if not on_map.any():
-            return
-        frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols = (
-            a[on_map] for a in (frac_rows, frac_cols, residual, q, sigma_rows, sigma_cols))
-        r0, c0 = r0[on_map], c0[on_map]
-        if self.point_log is not None:
-            self.point_log.append((r0 * cols + c0, residual.copy(), q.copy()))
-        wr = _cell_mass(frac_rows - r0, sigma_rows)
-        wc = _cell_mass(frac_cols - c0, sigma_cols)
-        self._points.add(np.column_stack([frac_rows, frac_cols, residual, q, wr, wc]))
-        # Accumulate on the box the footprints cover (a bincount on it, no sort), then add it to the map.
-        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
-        a0, a1 = max(0, int(r0.min()) - _FOOTPRINT_RADIUS), min(rows, int(r0.max()) + _FOOTPRINT_RADIUS + 1)
-        b0, b1 = max(0, int(c0.min()) - _FOOTPRINT_RADIUS), min(cols, int(c0.max()) + _FOOTPRINT_RADIUS + 1)
-        if a0 >= a1 or b0 >= b1:
-            return
-        h, w = a1 - a0, b1 - b0
-        lr = r0[:, None] + off[None, :] - a0
-        lc = c0[:, None] + off[None, :] - b0
-        # Footprint cells off the box are off the map: their mass is lost, not moved.
-        wr = np.where((lr >= 0) & (lr < h), wr, 0.0)
-        wc = np.where((lc >= 0) & (lc < w), wc, 0.0)
-        idx = (np.clip(lr, 0, h - 1)[:, :, None] * w + np.clip(lc, 0, w - 1)[:, None, :]).ravel()
-        fq = (wr[:, :, None] * wc[:, None, :] * (1.0 / q)[:, None, None]).ravel()
-        res = np.repeat(residual, off.size * off.size)
-        box = (slice(a0, a1), slice(b0, b1))
-        valid = np.isfinite(self._preload[box])
-        self.w[box] += np.where(valid, np.bincount(idx, weights=fq, minlength=h * w).reshape(h, w), 0.0)
-        self.s[box] += np.where(valid, np.bincount(idx, weights=fq * res, minlength=h * w).reshape(h, w), 0.0)
-        self.w2[box] += np.where(valid, np.bincount(idx, weights=fq * fq, minlength=h * w).reshape(h, w), 0.0)
-        f = (wr[:, :, None] * wc[:, None, :]).ravel()
-        self.count[box] += np.where(valid, np.bincount(idx, weights=f, minlength=h * w).reshape(h, w), 0.0)
-        r_lo, r_hi, c_lo, c_hi = a0, a1 - 1, b0, b1 - 1
-        if self._dirty is None:
-            self._dirty = [r_lo, r_hi, c_lo, c_hi]
-        else:
-            d = self._dirty
-            self._dirty = [min(d[0], r_lo), max(d[1], r_hi), min(d[2], c_lo), max(d[3], c_hi)]
 
     # -- regions --------------------------------------------------------------------------------------
     def look(self) -> RegionChanges:
@@ -563,7 +424,7 @@ class ChangeRegions:
         up, n_up = ndimage.label(now & (z_crop > 0), structure=eight)
         down, _ = ndimage.label(now & (z_crop < 0), structure=eight)
         labels = np.where(down > 0, down + n_up, up)
-        margin = self._reach + _FOOTPRINT_RADIUS
+        margin = self._reach + FOOTPRINT_RADIUS
         sb2 = cfg.preload_sigma_m ** 2
         for idx, box in enumerate(ndimage.find_objects(labels), start=1):
             if box is None:
@@ -582,8 +443,8 @@ class ChangeRegions:
             comp &= np.isfinite(self._preload[a0:a1, b0:b1])
             pts = self._points.gather(a0, a1, c0=b0, c1=b1)
             near = ndimage.binary_dilation(comp, structure=np.ones((3, 3), dtype=bool))
-            lr = _nearest(pts[:, 0]).astype(np.int64) - a0
-            lc = _nearest(pts[:, 1]).astype(np.int64) - b0
+            lr = nearest_half_up(pts[:, 0]).astype(np.int64) - a0
+            lc = nearest_half_up(pts[:, 1]).astype(np.int64) - b0
             if not pts.shape[0]:
                 confirmed[in_crop] = False
                 continue
@@ -592,7 +453,7 @@ class ChangeRegions:
             pts, near_pts = pts[clean], (near[lr, lc])[clean]
             # The region stands if it still has its seeds without the outliers: the detection's own test
             # on the points that remain.
-            w, s_, w2 = self._spread(pts, comp.shape, (a0, b0))
+            w, s_, w2 = spread_points(pts, comp.shape, (a0, b0))
             kw, ks, k2w, k2w2 = (self._smooth(x, sq) for x, sq in ((w, False), (s_, False), (w, True),
                                                                     (w2, True)))
             z, n_eff = _pooled_z(kw, ks, k2w, k2w2=k2w2, has=kw > 1e-12, sb2=sb2)
@@ -617,17 +478,17 @@ class ChangeRegions:
         outlier of its top), a return from the wrong range lies tens of metres off it. A point with no
         other point around it is kept: alone it cannot seed a region (``min_seed_points``).
         """
-        w, s, _ = self._spread(pts, shape, origin)
+        w, s, _ = spread_points(pts, shape, origin)
         kw, ks, k2w = (self._smooth(x, sq, True) for x, sq in ((w, False), (s, False), (w, True)))
         # Each point's own weight in the mean at its nearest post: its footprint seen through the kernel
         # centred on that post (cells off the box carry no weight, as in the sums).
         r, q = pts[:, 2], pts[:, 3]
-        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
+        off = np.arange(-FOOTPRINT_RADIUS, FOOTPRINT_RADIUS + 1)
         kern = self._ke[self._reach + off]
         rows_in = (lr[:, None] + off[None, :] >= 0) & (lr[:, None] + off[None, :] < shape[0])
         cols_in = (lc[:, None] + off[None, :] >= 0) & (lc[:, None] + off[None, :] < shape[1])
-        own: NDArray[np.float64] = ((_row_mass(pts) * kern * rows_in).sum(axis=1)
-                                    * (_col_mass(pts) * kern * cols_in).sum(axis=1) / q)
+        own: NDArray[np.float64] = ((row_masses(pts) * kern * rows_in).sum(axis=1)
+                                    * (col_masses(pts) * kern * cols_in).sum(axis=1) / q)
         rest_w = kw[lr, lc] - own
         ok = rest_w > 1e-9 * np.maximum(kw[lr, lc], 1e-300)
         rest = np.where(ok, (ks[lr, lc] - own * r) / np.where(ok, rest_w, 1.0), 0.0)
@@ -641,34 +502,12 @@ class ChangeRegions:
                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The kernel estimate over the posts of ``mask`` (a box at ``origin``) of points spread over their
         footprints, and its variance (NaN off the mask or without evidence)."""
-        w, s, _ = self._spread(pts, mask.shape, origin)
+        w, s, _ = spread_points(pts, mask.shape, origin)
         w, s = np.where(mask, w, 0.0), np.where(mask, s, 0.0)
         kw, ks, k2w = (self._smooth(x, sq, True) for x, sq in ((w, False), (s, False), (w, True)))
         ok = mask & (kw > 1e-12)
         safe = np.where(ok, kw, 1.0)
         return np.where(ok, ks / safe, np.nan), np.where(ok, k2w / (safe * safe), np.nan)
-
-    def _spread(self, pts: NDArray[np.float64], shape: tuple[int, int], origin: tuple[int, int]
-                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """``(W, S, W2)`` of points (the store's columns) spread over their footprints on a box of
-        ``shape`` at ``origin`` (row, col) of the map, as :meth:`add` sums them."""
-        h, w = shape
-        if not pts.shape[0]:
-            z = np.zeros(shape)
-            return z, z.copy(), z.copy()
-        fr, fc, r, q = pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3]
-        nr, nc = _nearest(fr).astype(np.int64), _nearest(fc).astype(np.int64)
-        off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1)
-        lr = nr[:, None] + off[None, :] - origin[0]
-        lc = nc[:, None] + off[None, :] - origin[1]
-        wr = np.where((lr >= 0) & (lr < h), _row_mass(pts), 0.0)
-        wc = np.where((lc >= 0) & (lc < w), _col_mass(pts), 0.0)
-        idx = (np.clip(lr, 0, h - 1)[:, :, None] * w + np.clip(lc, 0, w - 1)[:, None, :]).ravel()
-        fq = (wr[:, :, None] * wc[:, None, :] * (1.0 / q)[:, None, None]).ravel()
-        res = np.repeat(r, off.size * off.size)
-        sums = [np.bincount(idx, weights=x, minlength=h * w).reshape(h, w).astype(np.float64)
-                for x in (fq, fq * res, fq * fq)]
-        return sums[0], sums[1], sums[2]
 
     def summary(self) -> RegionSummary:
         """The run's regions in brief (:class:`RegionSummary`)."""
@@ -714,7 +553,7 @@ class ChangeRegions:
     def _edge_regions_box(self) -> list[int] | None:
         """After a move: the box of the regions within the kernel's reach of the window's edges (their
         pooled evidence was cut by the new edge), to be re-decided at the next look; None if none."""
-        strip = self._reach + _FOOTPRINT_RADIUS
+        strip = self._reach + FOOTPRINT_RADIUS
         near_edge = np.zeros(self.shape, dtype=bool)
         near_edge[:strip] = near_edge[-strip:] = True
         near_edge[:, :strip] = near_edge[:, -strip:] = True
@@ -741,36 +580,3 @@ def _pooled_z(kw: NDArray[np.float64], ks: NDArray[np.float64], k2w: NDArray[np.
     z = np.where(ok, ks / safe / np.sqrt(np.where(ok, spread, 1.0)), 0.0)
     n_eff = np.where(k2w2 > 0, kw * kw / np.where(k2w2 > 0, k2w2, 1.0), 0.0)
     return z, n_eff
-
-
-def _nearest(x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The nearest post of fractional positions, halves up (``rint`` rounds them to even, and a point at
-    exactly .5 would change its post when the window moves by an odd number of posts)."""
-    return np.floor(np.asarray(x, dtype=np.float64) + 0.5)
-
-
-def _row_mass(pts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The stored footprint masses over the rows around each point's nearest post, shape (n, 5)."""
-    return pts[:, 4:4 + 2 * _FOOTPRINT_RADIUS + 1]
-
-
-def _col_mass(pts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The stored footprint masses over the columns around each point's nearest post, shape (n, 5)."""
-    return pts[:, 4 + 2 * _FOOTPRINT_RADIUS + 1:]
-
-
-def _cell_mass(frac: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Per point, the probability mass of N(frac, σ²) over the cells ``-R..R`` around 0, normalised.
-
-    ``frac`` is the point's offset from its nearest post (in [-0.5, 0.5]), ``σ`` its 1-σ in posts; with
-    σ = 0 all the mass is on the nearest post.
-    """
-    off = np.arange(-_FOOTPRINT_RADIUS, _FOOTPRINT_RADIUS + 1, dtype=np.float64)
-    exact = sigma <= 1e-9
-    s = np.where(exact, 1.0, sigma)[:, None]
-    hi = ndtr((off[None, :] + 0.5 - frac[:, None]) / s)
-    lo = ndtr((off[None, :] - 0.5 - frac[:, None]) / s)
-    mass = hi - lo
-    mass[exact] = (off == 0.0).astype(np.float64)
-    total = mass.sum(axis=1, keepdims=True)
-    return np.asarray(mass / np.where(total > 0, total, 1.0))
