@@ -53,7 +53,7 @@ from terrain_mapping.core.modes import (
 )
 from terrain_mapping.core.nested import NestedConfig, NestedResult, refine_nested
 from terrain_mapping.core.point_filter import CellLookup, FilteredScan, FractionalLookup, PointFilter
-from terrain_mapping.core.post_projection import PostProjection
+from terrain_mapping.core.post_projection import PostProjection, heights_at_posts
 from terrain_mapping.core.scan_stats import ScanStats
 from terrain_mapping.core.warmup import warm_up
 from terrain_mapping.domain.config import live_changes, param, validate
@@ -478,32 +478,13 @@ class TerrainMapper:
             return frozenset(ks) if slot == 0 else frozenset()
         return frozenset(k for j, k in enumerate(ks) if (j + 1) * every // len(ks) % every == slot)
 
-    def _at_posts(self, scan: FilteredScan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Each point's height carried to its post and its vertical 1-σ there, metres (``fuse``).
-
-        See :mod:`terrain_mapping.core.post_projection`. With the ``stated`` model the height is also
-        corrected for the surface's curvature and ``σ_post² = σ_v² + |∇P|² σ_h²``; with ``sigma_v`` (the
-        rule before it) the height is carried along the slope only and ``σ_post = σ_v``.
-        """
-        cfg = self.config
-        z = scan.xyz[:, 2]
-        curvature = slope_sq = np.zeros(z.shape[0])
-        if self._projection is not None:
-            z_post, curvature, slope_sq = self._projection.carry(scan)
-            if cfg.fuse_slope_correction:
-                z = z_post
-        if cfg.fuse_error_model == "sigma_v":
-            return z, scan.sigma_v
-        if cfg.fuse_slope_correction:
-            z = z - curvature
-        return z, np.sqrt(scan.sigma_v * scan.sigma_v + slope_sq * scan.sigma_h * scan.sigma_h)
-
     def _update_gmm(self, scan_id: int, scan: FilteredScan, gamma: NDArray[np.float64]) -> MapUpdates:
         cfg = self.config
         if cfg.update_rule == "replace":
             return self.map.apply_replace(scan_id, rows=scan.rows, cols=scan.cols, z=scan.xyz[:, 2],
                                           gamma=gamma, tau_alt=cfg.tau_alt, tau_gamma=cfg.tau_gamma)
-        z_post, sigma_post = self._at_posts(scan)
+        z_post, sigma_post = heights_at_posts(scan, self._projection, error_model=cfg.fuse_error_model,
+                                              slope_correction=cfg.fuse_slope_correction)
         if cfg.fuse_error_model == "sigma_v":
             return self.map.apply_fuse_sigma_v(
                 scan_id, rows=scan.rows, cols=scan.cols, z=z_post, gamma=gamma, sigma_v=sigma_post,

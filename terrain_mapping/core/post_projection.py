@@ -35,10 +35,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtr
 
+from terrain_mapping.core.modes import FuseErrorModel
 from terrain_mapping.core.point_filter import FilteredScan, FractionalLookup
 
 __all__ = ["FOOTPRINT_RADIUS", "POINT_COLUMNS", "PointStore", "PostEvidence", "PostProjection", "col_masses",
-           "footprint_mass", "nearest_half_up", "row_masses", "spread_points"]
+           "footprint_mass", "heights_at_posts", "nearest_half_up", "row_masses", "spread_points"]
 
 
 class PostProjection:
@@ -125,6 +126,28 @@ class PostProjection:
         slope_sq = np.maximum(np.where(np.isfinite(d_x * d_y), d_x * d_x + d_y * d_y, 0.0),
                               self.slope_sq_near[scan.rows, scan.cols])
         return z_post, np.where(np.isfinite(offset), curvature, 0.0), slope_sq
+
+
+def heights_at_posts(scan: FilteredScan, projection: PostProjection | None, *, error_model: FuseErrorModel,
+                     slope_correction: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each point's height carried to its post and its vertical 1-σ there, metres (the ``fuse`` rule).
+
+    With the ``stated`` error model the height is also corrected for the surface's curvature and
+    ``σ_post² = σ_v² + |∇P|² σ_h²``; with ``sigma_v`` (the rule before it) the height is carried along
+    the slope only and ``σ_post = σ_v``. ``slope_correction`` False: the heights stay as reported.
+    Without a ``projection`` (no fractional lookup) nothing is carried and the slope counts as 0.
+    """
+    z = scan.xyz[:, 2]
+    curvature = slope_sq = np.zeros(z.shape[0])
+    if projection is not None:
+        z_post, curvature, slope_sq = projection.carry(scan)
+        if slope_correction:
+            z = z_post
+    if error_model == "sigma_v":
+        return z, scan.sigma_v
+    if slope_correction:
+        z = z - curvature
+    return z, np.sqrt(scan.sigma_v * scan.sigma_v + slope_sq * scan.sigma_h * scan.sigma_h)
 
 
 #: Posts each way over which a point's footprint is spread (5 × 5): σ_h/√2 is at most ~0.7 posts for the
