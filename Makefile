@@ -23,10 +23,11 @@ PIP_FILTER := sed '/is ignored: it is neither a file nor a directory/d'
 MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml \
 	$(wildcard msg_defs/cmake/*.cmake msg_defs/compat/*/msg/*.msg msg_defs/compat/*/CMakeLists.txt msg_defs/compat/*/package.xml)
 
-.PHONY: help venv build test demo bench lint lock clean distclean
+.PHONY: help venv build test test-fast demo bench lint lock clean distclean
 
 help:
 	@echo "make test    set up (venv, colcon build) and run the test suite"
+	@echo "make test-fast  the fast lane: ruff, then the ROS-free units and the pure loop (~1 min)"
 	@echo "make demo    set up and run the demo: closed loop on sample:jacksboro, bag + report in $(OUT)"
 	@echo "make bench   run the benchmarks (prints figures and ratios)"
 	@echo "make lint    ruff and mypy on the project"
@@ -67,6 +68,18 @@ test: $(STAMPS)/build
 	@$(BIN)/mypy
 	@# pytest exits 5 when it collected nothing: a suite that ran no test has failed.
 	@rc=0; $(ROS_ENV) $(BIN)/python -m pytest -q test $(PYTEST_ARGS) || rc=$$?; \
+		if [ $$rc -eq 5 ]; then echo "error: no tests ran" >&2; exit 1; fi; exit $$rc
+
+# The fast lane: the ROS-free rooms' units and the pure closed loop, plus the house rules. The nodes, the
+# graph, bags, launch, sweeps, sorties, experiments and the robustness suites run in `make test` only.
+FAST_TESTS := test/domain test/tiles test/core test/run test/report test/radar_sim test/scan_controller \
+	test/test_layers.py test/test_call_style.py test/test_package_manifest.py \
+	--ignore=test/radar_sim/test_radar_node.py --ignore=test/scan_controller/test_controller_node.py \
+	--ignore=test/report/test_bag_views.py
+
+test-fast: $(STAMPS)/build
+	@$(BIN)/ruff check --quiet . && echo "ruff: all checks passed"
+	@rc=0; $(ROS_ENV) $(BIN)/python -m pytest -q $(FAST_TESTS) $(PYTEST_ARGS) || rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "error: no tests ran" >&2; exit 1; fi; exit $$rc
 
 demo: $(STAMPS)/build

@@ -10,10 +10,10 @@ from radar_sim.radar import (
     RadarConfig,
     RadarModel,
     RadarScanData,
-    cast_rays,
     look_azimuth_deg,
     radar_config_from_mapping,
 )
+from radar_sim.raycast import cast_rays
 from radar_sim.scenario_terrain import ScenarioTerrain, build_scenario_terrain, parse_changes, parse_flight
 from radar_sim.truth import Block, Mound, TerrainChange, TruthSurface
 

@@ -1,6 +1,6 @@
 """Compile the radar's kernels before the first scan: ``python -m radar_sim.warmup`` (``make build``).
 
-The command; :func:`radar_sim.radar.warm_up` is the function (beside the kernels it loads).
+The command; :func:`radar_sim.raycast.warm_up` is the function (beside the kernels it loads).
 
 The ray caster and the truth raster's sampler are numba kernels with an on-disk cache (next to their
 sources). Filling it at build time and loading it when a :class:`~radar_sim.radar.RadarModel` is first
@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from radar_sim.radar import warm_up
+from radar_sim.raycast import warm_up
 
 __all__ = ["warm_up"]
 

@@ -10,7 +10,8 @@ from affine import Affine
 from rasterio.crs import CRS
 
 from radar_sim.flight import Flight, FlightConfig
-from radar_sim.radar import RadarConfig, RadarModel, cast_rays, look_azimuth_deg, radar_config_from_mapping
+from radar_sim.radar import RadarConfig, RadarModel, look_azimuth_deg, radar_config_from_mapping
+from radar_sim.raycast import cast_rays
 from radar_sim.truth import TruthSurface
 from terrain_mapping.domain.dem import DemRaster
 from terrain_mapping.domain.errors import ConfigError

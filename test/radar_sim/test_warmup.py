@@ -8,12 +8,12 @@ import sys
 from ..helpers import REPO
 
 _PROBE = """
-from radar_sim import radar, truth
-before = len(radar._cast_kernel.signatures), len(truth._sample_raster.signatures)
+from radar_sim import raycast, truth
+before = len(raycast._cast_kernel.signatures), len(truth._sample_raster.signatures)
 from radar_sim.warmup import warm_up
 seconds = warm_up()
 assert warm_up() == seconds  # once per process
-print(*before, len(radar._cast_kernel.signatures), len(truth._sample_raster.signatures))
+print(*before, len(raycast._cast_kernel.signatures), len(truth._sample_raster.signatures))
 """
 
 
