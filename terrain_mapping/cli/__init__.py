@@ -40,6 +40,7 @@ from typing import Any
 
 from terrain_mapping.cli.commands import (
     EXIT_ERROR,
+    EXIT_INTERRUPTED,
     EXPERIMENT_NAMES,
     FOXGLOVE_DEFAULT,
     SignalExit,
@@ -49,7 +50,7 @@ from terrain_mapping.cli.commands import (
 from terrain_mapping.cli.parser import build_parser
 from terrain_mapping.domain.errors import TerrainMappingError
 
-__all__ = ["EXIT_ERROR", "EXPERIMENT_NAMES", "FOXGLOVE_DEFAULT", "build_parser", "main"]
+__all__ = ["EXIT_ERROR", "EXIT_INTERRUPTED", "EXPERIMENT_NAMES", "FOXGLOVE_DEFAULT", "build_parser", "main"]
 
 log = logging.getLogger("terrain_mapping.cli")
 

@@ -98,7 +98,7 @@ def test_a_bad_start_time_is_refused_naming_the_key(bad):
 
 
 def test_one_meaning_of_set_for_the_cli_the_sweeps_and_the_sortie_files():
-    from terrain_mapping.cli import _apply_sets
+    from terrain_mapping.cli.commands import _apply_sets
     from terrain_mapping.run.scenario import apply_settings, parse_set_items, set_paths
 
     base = load_scenario(DEFAULT_CONFIG_DIR / "demo.yaml")
