@@ -48,12 +48,10 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-import traceback
 from dataclasses import dataclass
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import NavSatFix, PointCloud2
 from terrain_mapping_msgs.msg import AzimuthCommand, RadarScan
@@ -73,13 +71,8 @@ from terrain_mapping.ros.conversions import (
     radar_scan_msg,
     tf_message,
 )
-from terrain_mapping.ros.diagnostics import (
-    REASON_INTERNAL,
-    InputHealth,
-    NodeStatus,
-    reason_of,
-)
-from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.diagnostics import REASON_INTERNAL, NodeStatus, reason_of
+from terrain_mapping.ros.guarded_node import GuardedNode, bug_report
 from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.package_paths import resolve_path
@@ -145,7 +138,7 @@ INTERFACE = NodeInterface(
 )
 
 
-class RadarSimNode(Node):
+class RadarSimNode(GuardedNode):
     """Thin adapter around :class:`radar_sim.radar.RadarModel`.
 
     Parameters
@@ -179,7 +172,6 @@ class RadarSimNode(Node):
         self.failure = ""
         self.started = False
         self.commands_ignored = 0
-        self.health = InputHealth("radar_sim")
         self._last_published_wall = 0.0
         self._scan_pub = self.create_publisher(
             RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
@@ -212,7 +204,7 @@ class RadarSimNode(Node):
             )
         else:
             self._timer = self.create_timer(0.01, self._lockstep_tick, clock=steady)
-        self.diagnostics = DiagnosticsReporter(self, self.status)
+        self.start_diagnostics()
 
     def _declare_radar(self, model: ScanModel | None) -> RadarConfig:
         # radar.preset is declared first: it decides the defaults of the beam-pattern parameters.
@@ -245,16 +237,11 @@ class RadarSimNode(Node):
 
     # -- publishing -------------------------------------------------------------------------------
     def _publish_next(self) -> None:
-        t0 = time.perf_counter()
-        try:
-            self._publish_scan()
-        except Exception as exc:  # a callback never raises: a scan the model cannot make stops the radar
-            self._stop(
-                f"cannot make scan {self.next_scan} at limit {self.limit_deg} deg: {type(exc).__name__}: "
-                f"{exc}\n{traceback.format_exc()}"
-            )
-        finally:
-            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+        # A scan the model cannot make stops the radar.
+        self.guarded(
+            self._publish_scan,
+            lambda bug: self._stop(f"cannot make scan {self.next_scan} at limit {self.limit_deg} deg: {bug}"),
+        )
 
     @property
     def map_origin_deg(self) -> tuple[float, float]:
@@ -339,7 +326,7 @@ class RadarSimNode(Node):
             self._refuse(reason_of(exc), str(exc))
             return
         except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
-            self._refuse(REASON_INTERNAL, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            self._refuse(REASON_INTERNAL, bug_report(exc))
             return
         if self.sim.mode == "realtime":
             self.limit_deg = cmd.limit_deg
@@ -360,11 +347,6 @@ class RadarSimNode(Node):
             {"commands_ignored": self.commands_ignored, "scans_published": self.next_scan},
             error=self.failure,
         )
-
-    def destroy_node(self) -> None:
-        """Publish the last diagnostics report, then destroy the node."""
-        self.diagnostics.final()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -23,11 +23,8 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-import time
-import traceback
 from typing import Any
 
-from rclpy.node import Node
 from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
 
 from scan_controller.policy import AzimuthDecision, ControllerConfig, make_policy
@@ -35,14 +32,8 @@ from scan_controller.stats_input import controller_input
 from terrain_mapping.domain.errors import TerrainMappingError
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import azimuth_command_msg, scan_stats_from_msg
-from terrain_mapping.ros.diagnostics import (
-    REASON_INTERNAL,
-    InputHealth,
-    NodeStatus,
-    reason_of,
-    safe_int,
-)
-from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
+from terrain_mapping.ros.diagnostics import NodeStatus, reason_of, safe_int
+from terrain_mapping.ros.guarded_node import GuardedNode
 from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.params import LiveParameters, LiveSection, declare_config
@@ -69,7 +60,7 @@ INTERFACE = NodeInterface(
 )
 
 
-class ScanControllerNode(Node):
+class ScanControllerNode(GuardedNode):
     """Thin adapter around :func:`scan_controller.policy.make_policy`.
 
     Parameters
@@ -91,7 +82,6 @@ class ScanControllerNode(Node):
         )
         self.commands_sent = 0
         self.scans_processed = 0
-        self.health = InputHealth("scan_controller")
         self._pub = self.create_publisher(
             AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
         )
@@ -101,7 +91,7 @@ class ScanControllerNode(Node):
             self._on_stats,
             topics.qos_for_topic(topics.MAPPER_STATS, role="loop"),
         )
-        self.diagnostics = DiagnosticsReporter(self, self.status)
+        self.start_diagnostics()
 
     # -- live parameters --------------------------------------------------------------------------
     def _set_config(self, config: ControllerConfig) -> None:
@@ -115,18 +105,7 @@ class ScanControllerNode(Node):
 
     # -- stats ------------------------------------------------------------------------------------
     def _on_stats(self, stats: MapperStats) -> None:
-        t0 = time.perf_counter()
-        self.health.received += 1
-        try:
-            self._answer(stats)
-        except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
-            self._refuse(
-                safe_int(getattr(stats, "scan_id", None)),
-                REASON_INTERNAL,
-                f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
-            )
-        finally:
-            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+        self.take(stats, self._answer, self._refuse)
 
     def _answer(self, stats: MapperStats) -> None:
         sid = safe_int(getattr(stats, "scan_id", None))
@@ -158,11 +137,6 @@ class ScanControllerNode(Node):
         return self.health.status(
             {"scans_processed": self.scans_processed, "commands_sent": self.commands_sent}
         )
-
-    def destroy_node(self) -> None:
-        """Publish the last diagnostics report, then destroy the node."""
-        self.diagnostics.final()
-        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -55,6 +55,7 @@ RCLPY_ALLOWED = (
     "terrain_mapping.ros.node_main",
     "terrain_mapping.ros.node_logging",
     "terrain_mapping.ros.diagnostics_reporter",
+    "terrain_mapping.ros.guarded_node",
     "terrain_mapping.nodes.",
     "radar_sim.node",
     "scan_controller.node",

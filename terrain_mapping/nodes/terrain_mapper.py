@@ -50,8 +50,6 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-import time
-import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -60,7 +58,6 @@ from typing import Any
 
 import numpy as np
 from grid_map_msgs.msg import GridMap
-from rclpy.node import Node
 from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
 from terrain_mapping_msgs.srv import SaveMap
 
@@ -85,15 +82,14 @@ from terrain_mapping.ros.diagnostics import (
     REASON_CORE,
     REASON_INTERNAL,
     REASON_MAP_ORIGIN,
-    InputHealth,
     NodeStatus,
     ScanSequence,
     map_origin_mismatch,
     reason_of,
     safe_int,
 )
-from terrain_mapping.ros.diagnostics_reporter import DiagnosticsReporter
 from terrain_mapping.ros.grid_map_conversions import grid_map_msg
+from terrain_mapping.ros.guarded_node import GuardedNode, bug_report
 from terrain_mapping.ros.node_help import NodeInterface
 from terrain_mapping.ros.node_main import spin_node
 from terrain_mapping.ros.package_paths import resolve_path
@@ -196,7 +192,7 @@ INTERFACE = NodeInterface(
 )
 
 
-class TerrainMapperNode(Node):
+class TerrainMapperNode(GuardedNode):
     """Thin adapter around :class:`terrain_mapping.core.mapper.TerrainMapper`.
 
     Parameters
@@ -258,7 +254,6 @@ class TerrainMapperNode(Node):
         self.scans_processed = 0
         self.scans_skipped = 0
         self.scans_dropped = 0
-        self.health = InputHealth("terrain_mapper")
         self.sequence = ScanSequence()
         self._dirty = False
         #: Sim time of the map last published on /terrain/elevation, ns since the epoch (None: not yet).
@@ -286,7 +281,7 @@ class TerrainMapperNode(Node):
             ),
         )
         self.create_service(SaveMap, topics.SAVE_MAP_SERVICE, self._on_save_map)
-        self.diagnostics = DiagnosticsReporter(self, self.status)
+        self.start_diagnostics()
 
     def _mapper_from_source(self, config: MapperConfig) -> tuple[TerrainMapper, PostGrid]:
         source = self.node_config.terrain_source
@@ -322,18 +317,7 @@ class TerrainMapperNode(Node):
         return (self.grid.frame.lat0_deg, self.grid.frame.lon0_deg)
 
     def _on_scan(self, msg: RadarScan) -> None:
-        t0 = time.perf_counter()
-        self.health.received += 1
-        try:
-            self._handle_scan(msg)
-        except Exception as exc:  # a callback never raises: whatever slipped through is a bug, logged
-            self._skip(
-                safe_int(getattr(msg, "scan_id", None)),
-                REASON_INTERNAL,
-                f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
-            )
-        finally:
-            self.health.timing.add((time.perf_counter() - t0) * 1e3)
+        self.take(msg, self._handle_scan, self._skip)
 
     def _handle_scan(self, msg: RadarScan) -> None:
         try:
@@ -401,11 +385,6 @@ class TerrainMapperNode(Node):
             problems=self.scans_dropped,
         )
 
-    def destroy_node(self) -> None:
-        """Publish the last diagnostics report, then destroy the node."""
-        self.diagnostics.final()
-        super().destroy_node()
-
     # -- elevation --------------------------------------------------------------------------------
     def region(self) -> tuple[slice, slice]:
         """Rows and columns of the map published on /terrain/elevation (recent footprint + margin)."""
@@ -455,10 +434,7 @@ class TerrainMapperNode(Node):
                 self.publish_elevation()
             except Exception as exc:  # the scan is mapped already: log the map's failure, try next scan
                 self._dirty = False
-                self.get_logger().error(
-                    f"could not publish {topics.ELEVATION}: {type(exc).__name__}: {exc}\n"
-                    f"{traceback.format_exc()}"
-                )
+                self.get_logger().error(f"could not publish {topics.ELEVATION}: {bug_report(exc)}")
 
     def _on_save_map(self, request: SaveMap.Request, response: SaveMap.Response) -> SaveMap.Response:
         try:
@@ -472,7 +448,7 @@ class TerrainMapperNode(Node):
         except Exception as exc:  # whatever the path or the disk does, the service answers and lives on
             response.success, response.message = False, f"could not save the map to {request.path!r}: {exc}"
             if not isinstance(exc, (TerrainMappingError, OSError, ValueError)):
-                self.get_logger().error(f"save_map: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+                self.get_logger().error(f"save_map: {bug_report(exc)}")
             return response
         response.success, response.message = True, f"wrote {path} ({self.grid.rows} x {self.grid.cols} posts)"
         return response
