@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from terrain_mapping.domain.errors import TerrainMappingError
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, ExperimentSetup
 
 __all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
 
@@ -74,14 +74,10 @@ def run_experiment(
         "table9": table9.run_table9,
     }
     out = Path(out_dir)
+    setup = ExperimentSetup(name, out, scans=scans, seeds=tuple(DEFAULT_SEEDS if seeds is None else seeds),
+                            show_progress=show_progress, workers=workers)
     t0 = time.perf_counter()
-    result = runners[name](
-        out,
-        scans=scans,
-        seeds=tuple(DEFAULT_SEEDS if seeds is None else seeds),
-        show_progress=show_progress,
-        workers=workers,
-    )
+    result = runners[name](setup)
     result.meta["wall_s"] = time.perf_counter() - t0
     result.write()
     log.info("experiment %s: %.1f s", name, result.meta["wall_s"])

@@ -20,7 +20,6 @@ error of an updated post.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,7 +28,13 @@ from numpy.typing import NDArray
 from terrain_mapping.core.change_regions import DESIGN_FALSE_REGIONS_PER_FLIGHT
 from terrain_mapping.experiments.change_oracles import footprint_oracle, per_post_oracle
 from terrain_mapping.experiments.fuse import TERRAINS
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
+from terrain_mapping.experiments.runner import (
+    DEFAULT_SEEDS,
+    ExperimentResult,
+    ExperimentSetup,
+    PendingRun,
+    RunOutcome,
+)
 from terrain_mapping.experiments.seed_stats import seed_row
 from terrain_mapping.experiments.tables import Table, fmt_pm, fmt_seeds
 from terrain_mapping.run.closed_loop import World
@@ -103,20 +108,21 @@ def _score(out: RunOutcome, truth: NDArray[np.floating], source: NDArray[np.floa
     return values
 
 
-def run_changes(out_dir: Path, *, scans: int | None = None, seeds: tuple[int, ...] = DEFAULT_SEEDS,
-                show_progress: bool = True, workers: int | None = None,
-                no_change_seeds: tuple[int, ...] | None = None) -> ExperimentResult:
-    """Run the ``changes`` experiment into ``out_dir`` and return its result (not yet written).
+def run_changes(
+    setup: ExperimentSetup, *, no_change_seeds: tuple[int, ...] | None = None
+) -> ExperimentResult:
+    """Run the ``changes`` experiment into ``setup.out_dir`` and return its result (not yet written).
 
     ``no_change_seeds``: the seeds of the no-change flights; by default :data:`NO_CHANGE_SEEDS` with the
     default ``seeds``, else ``seeds`` themselves (a reduced run stays reduced).
     """
+    seeds = setup.seeds
     if no_change_seeds is None:
         no_change_seeds = NO_CHANGE_SEEDS if tuple(seeds) == DEFAULT_SEEDS else tuple(seeds)
     preloads = (("exact", None), ("noisy", NOISY_PRELOAD))
     plan = [(t, p, v) for t in TERRAINS for p in preloads for v in VARIANTS]
     total = len(plan) * len(seeds) + len(TERRAINS) * len(preloads) * len(no_change_seeds)
-    runner = Runner(out_dir, total, "changes", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     rows, cells, h0_rows, h0_cells = [], [], [], []
     n_scans = None
 
@@ -198,4 +204,4 @@ def run_changes(out_dir: Path, *, scans: int | None = None, seeds: tuple[int, ..
     meta = {"seeds": list(seeds), "scans": n_scans, "no_change_seeds": list(no_change_seeds),
             "false_regions": total_regions, "no_change_flights": flights,
             "design_false_regions_per_flight": DESIGN_FALSE_REGIONS_PER_FLIGHT}
-    return ExperimentResult(name="changes", out_dir=out_dir, tables=[table, h0], meta=meta)
+    return setup.result(tables=[table, h0], meta=meta)

@@ -12,12 +12,11 @@ the stated model, the share of points its gate set apart and the resets per obse
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, PendingRun, RunOutcome
 from terrain_mapping.experiments.seed_stats import seed_row
 from terrain_mapping.experiments.tables import Table, fmt_pm, fmt_seeds
 
@@ -60,15 +59,15 @@ def _values(out: RunOutcome, truth: np.ndarray) -> dict[str, Any]:
     return values
 
 
-def run_fuse(out_dir: Path, *, scans: int | None = None, seeds: tuple[int, ...] = DEFAULT_SEEDS,
-             show_progress: bool = True, workers: int | None = None) -> ExperimentResult:
-    """Run the ``fuse`` experiment into ``out_dir`` and return its result (not yet written)."""
+def run_fuse(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the ``fuse`` experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    seeds = setup.seeds
     plan = [(t, v, exact) for t in TERRAINS for exact in (True, False) for v in VARIANTS
             if (v[2] if exact else v[3])]
     rows, cells = [], []
     n_scans = None
     total = len(plan) * len(seeds)
-    runner = Runner(out_dir, total, "fuse", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending: list[list[PendingRun]] = []
         for (_, name), (variant, mapper, _, _), exact in plan:
@@ -105,4 +104,4 @@ def run_fuse(out_dir: Path, *, scans: int | None = None, seeds: tuple[int, ...] 
     table = Table(name="fuse", title="fuse: no harm to an accurate map, repair of an outdated one", rows=rows,
                   headers=headers, cells=cells, note=note)
     meta = {"seeds": list(seeds), "scans": n_scans}
-    return ExperimentResult(name="fuse", out_dir=out_dir, tables=[table], meta=meta)
+    return setup.result(tables=[table], meta=meta)

@@ -44,6 +44,7 @@ __all__ = [
     "EXPERIMENT_CONFIG_DIR",
     "DEFAULT_SEEDS",
     "ExperimentResult",
+    "ExperimentSetup",
     "CaseRun",
     "PendingRun",
     "RunOutcome",
@@ -356,6 +357,47 @@ class Runner:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+@dataclass(frozen=True)
+class ExperimentSetup:
+    """Where and how an experiment runs: what :func:`terrain_mapping.experiments.run_experiment` hands
+    each experiment's ``run_<name>``.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name (``table5`` …): the progress label, the prefix of its scenario names and the stem
+        of its ``<name>.md``.
+    out_dir : Path
+        The experiment directory.
+    scans : int, optional
+        Scans per run (default: the scenario files', 100); a reduced size for tests.
+    seeds : tuple of int
+        Seeds of the runs.
+    show_progress : bool
+        Draw a progress bar over the runs on stderr.
+    workers : int, optional
+        Run the runs on a local Dask cluster of this many worker processes (see :class:`Runner`).
+    """
+
+    name: str
+    out_dir: Path
+    scans: int | None = None
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    show_progress: bool = True
+    workers: int | None = None
+
+    def runner(self, total_runs: int) -> Runner:
+        """The :class:`Runner` of this experiment's ``total_runs`` runs."""
+        return Runner(self.out_dir, total_runs, self.name, scans=self.scans, show_progress=self.show_progress,
+                      workers=self.workers)
+
+    def result(self, tables: list[Table], figures: dict[str, Path] | None = None,
+               meta: dict[str, Any] | None = None) -> ExperimentResult:
+        """This experiment's result (not yet written)."""
+        return ExperimentResult(name=self.name, out_dir=self.out_dir, tables=tables, figures=figures or {},
+                                meta=meta or {})
 
 
 @dataclass

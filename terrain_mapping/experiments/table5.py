@@ -38,7 +38,7 @@ from terrain_mapping.experiments.nested_tap import (
     window_shape,
 )
 from terrain_mapping.experiments.paper import TABLE5
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, truth_cells, truth_headers
 from terrain_mapping.report.figures import new_figure, save_figure
@@ -59,19 +59,13 @@ VARIANTS: tuple[tuple[str, UpdateRule, bool], ...] = (
 )
 
 
-def run_table5(
-    out_dir: Path,
-    *,
-    scans: int | None = None,
-    seeds: tuple[int, ...] = DEFAULT_SEEDS,
-    show_progress: bool = True,
-    workers: int | None = None,
-) -> ExperimentResult:
-    """Run the Table 5 experiment into ``out_dir`` and return its result (not yet written)."""
+def run_table5(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the Table 5 experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    out_dir, seeds = setup.out_dir, setup.seeds
     outcomes: dict[tuple[str, int], RunOutcome]
     taps: dict[int, NestedTap]
     total = len(seeds) * (len(VARIANTS) + 1)
-    runner = Runner(out_dir, total, "table5", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending = {}
         for seed in seeds:
@@ -117,7 +111,7 @@ def run_table5(
         else window_shape(shown, _platform(run0.record, pick.scan_id), _along_track(run0.terrain)[1]),
         "per_scan": [vars(s) | {"bic_improvement": s.bic_improvement} for s in tap0.scans],
     }
-    return ExperimentResult(name="table5", out_dir=out_dir, tables=tables, figures=figures, meta=meta)
+    return setup.result(tables=tables, figures=figures, meta=meta)
 
 
 def _along_track(terrain: ScenarioTerrain) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -19,13 +19,12 @@ and the truth columns of metrics.json.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.experiments.case_figures import case_figures
 from terrain_mapping.experiments.paper import TABLE6
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import Table, change_cells, fmt_seeds, truth_cells, truth_headers
 
@@ -50,15 +49,9 @@ _KEYS = (
 )
 
 
-def run_table6(
-    out_dir: Path,
-    *,
-    scans: int | None = None,
-    seeds: tuple[int, ...] = DEFAULT_SEEDS,
-    show_progress: bool = True,
-    workers: int | None = None,
-) -> ExperimentResult:
-    """Run the Table 6 experiment into ``out_dir`` and return its result (not yet written)."""
+def run_table6(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the Table 6 experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    out_dir, seeds = setup.out_dir, setup.seeds
     plan = [
         (truth, paper_truth, case, unc, tau, rule)
         for truth, paper_truth in TRUTHS
@@ -70,7 +63,7 @@ def run_table6(
     n_scans = None
     case1: RunOutcome | None = None  # Figs. 5 and 6: Case 1 on the paper's truth, the first seed
     total = len(plan) * len(seeds)
-    runner = Runner(out_dir, total, "table6", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending = [
             [
@@ -165,4 +158,4 @@ def run_table6(
             "k_final": [s.stats.k_final for s in case1.record.scans],
             "azimuth_limit_deg": [s.azimuth_limit_deg for s in case1.record.scans],
         }
-    return ExperimentResult(name="table6", out_dir=out_dir, tables=[table], figures=figures, meta=meta)
+    return setup.result(tables=[table], figures=figures, meta=meta)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from terrain_mapping.core.modes import UpdateRule
 from terrain_mapping.domain.roughness import rms_roughness
 from terrain_mapping.experiments.paper import TABLE7, TABLE8, TERRAIN_REGIONS
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, PendingRun, RunOutcome
 from terrain_mapping.experiments.seed_stats import CHANGE_KEYS, TRUTH_KEYS, seed_row, seed_stats
 from terrain_mapping.experiments.tables import Table, fmt, fmt_pm, fmt_seeds, truth_cells, truth_headers
 from terrain_mapping.report.figures import new_figure, save_figure
@@ -46,20 +46,14 @@ DPI = 110
 _TRUTH = (*CHANGE_KEYS, *TRUTH_KEYS)
 
 
-def run_table7(
-    out_dir: Path,
-    *,
-    scans: int | None = None,
-    seeds: tuple[int, ...] = DEFAULT_SEEDS,
-    show_progress: bool = True,
-    workers: int | None = None,
-) -> ExperimentResult:
-    """Run the Table 7–8 experiment into ``out_dir`` and return its result (not yet written)."""
+def run_table7(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the Table 7–8 experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    out_dir, seeds = setup.out_dir, setup.seeds
     runs: dict[tuple[str, str], list[RunOutcome]]
     sigma_t: dict[str, list[float]] = {}
     post_step: dict[str, list[float]] = {}
     total = len(TERRAINS) * (len(RULES) + 1) * len(seeds)
-    runner = Runner(out_dir, total, "table7", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending: dict[tuple[str, str], list[PendingRun]] = {}
         for name, file, _, tseed in TERRAINS:
@@ -93,9 +87,7 @@ def run_table7(
             for name, *_ in TERRAINS
         },
     }
-    return ExperimentResult(
-        name="table7", out_dir=out_dir, tables=[t7, t8, truth], figures=figures, meta=meta
-    )
+    return setup.result(tables=[t7, t8, truth], figures=figures, meta=meta)
 
 
 def _post_step(preload: NDArray[np.floating]) -> float:

@@ -27,7 +27,7 @@ import numpy as np
 
 from terrain_mapping.core.baselines import KMEANS_READINGS
 from terrain_mapping.experiments.paper import TABLE9
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, PendingRun, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import (
     Table,
@@ -80,19 +80,13 @@ TRUTHS: tuple[tuple[str, bool, dict[str, float], str], ...] = (
 _KEYS = (*CELL_CHANGE_KEYS, "runtime_ms.mean", "runtime_ms.p95", *TRUTH_KEYS)
 
 
-def run_table9(
-    out_dir: Path,
-    *,
-    scans: int | None = None,
-    seeds: tuple[int, ...] = DEFAULT_SEEDS,
-    show_progress: bool = True,
-    workers: int | None = None,
-) -> ExperimentResult:
-    """Run the Table 9 experiment into ``out_dir`` and return its result (not yet written)."""
+def run_table9(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the Table 9 experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    out_dir, seeds = setup.out_dir, setup.seeds
     runs: dict[str, list[RunOutcome]]
     plan = [(m, truth) for truth in TRUTHS for m in METHODS]
     total = len(plan) * len(seeds)
-    runner = Runner(out_dir, total, "table9", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending: dict[str, list[PendingRun]] = {}
         for (_, tag, mapper, policy, _), (_, paper_truth, artefacts, suffix) in plan:
@@ -177,7 +171,7 @@ def run_table9(
         "radar_preset": "paper",
         "first_seed_scans": {tag: _scan_series(outs[0]) for tag, outs in runs.items()},
     }
-    return ExperimentResult(name="table9", out_dir=out_dir, tables=[table], figures=figures, meta=meta)
+    return setup.result(tables=[table], figures=figures, meta=meta)
 
 
 def _scan_series(run: RunOutcome) -> dict[str, list[Any]]:
