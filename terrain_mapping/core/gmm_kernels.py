@@ -36,7 +36,7 @@ Kernels:
 
 The per-block E-step shared by :func:`score` and :func:`em` is written once in :func:`block_log_sum_exp`,
 whose log-density part :func:`block_log_density` :func:`log_prob` also uses; the block moments of both
-EMs once in :func:`block_moments`. They are inlined into their
+EMs once in :func:`block_moments` (every component's: :func:`block_moments_all`). They are inlined into their
 callers at numba IR level (``inline="always"``), so they are compiled with the caller's fastmath flags:
 :func:`log_prob` stays strict IEEE, :func:`score` and :func:`em` use :data:`FASTMATH`.
 """
@@ -188,13 +188,17 @@ def block_log_density(x0, x1, x2, nb, means, pc, base, lp):  # pragma: no cover 
         bk = base[k]
         row = lp[k]
         for j in range(nb):
-            d0 = x0[j] - m0
-            d1 = x1[j] - m1
-            d2 = x2[j] - m2
-            y0 = p0 * d0
-            y1 = p1 * d0 + p2 * d1
-            y2 = p3 * d0 + p4 * d1 + p5 * d2
-            row[j] = bk - 0.5 * (y0 * y0 + y1 * y1 + y2 * y2)
+            row[j] = log_density_term(x0[j] - m0, x1[j] - m1, x2[j] - m2, p0, p1, p2, p3, p4, p5, bk, 0.5)
+
+
+@njit(inline="always")
+def log_density_term(d0, d1, d2, p0, p1, p2, p3, p4, p5, bk, half):  # pragma: no cover - compiled
+    """``bk - half |M d|^2`` for one point's offset ``d`` from a mean, ``M`` the inverse Cholesky factor
+    ``p0 .. p5`` (layout of :func:`chol_factors`); ``half`` is 0.5 of the caller's float type."""
+    y0 = p0 * d0
+    y1 = p1 * d0 + p2 * d1
+    y2 = p3 * d0 + p4 * d1 + p5 * d2
+    return bk - half * (y0 * y0 + y1 * y1 + y2 * y2)
 
 
 @njit(cache=True)
@@ -327,11 +331,7 @@ def block_log_sum_exp(x0, x1, x2, nb, means, pc, base, lp, mx, ssum, tmp, ebits,
 
     Parameters
     ----------
-    x0, x1, x2 : ndarray, shape (>= nb,)
-        x, y and z of the block's points, input units.
-    nb : int
-        Points in the block, at most ``lp.shape[1]``.
-    means, pc, base : ndarray, shapes (K, 3), (K, 6), (K,)
+    x0, x1, x2, nb, means, pc, base
         As for :func:`block_log_density`.
     lp : ndarray, shape (K, >= nb)
         Output: ``exp(t_kj - mx[j])``, the unnormalised responsibilities, each in (0, 1].
@@ -427,12 +427,7 @@ def sum_log_sum_exp(mx, ssum, nb):  # pragma: no cover - compiled
 def log_likelihood(xs, weights, means, pc, logdet):  # pragma: no cover - compiled
     """Total log-likelihood of the points under the mixture (the E-step of :func:`score`, summed).
 
-    Parameters
-    ----------
-    xs : ndarray, shape (3, N)
-        Points, one row per coordinate, input units.
-    weights, means, pc, logdet : ndarray, shapes (K,), (K, 3), (K, 6), (K,)
-        The mixture, ``pc`` and ``logdet`` from :func:`chol_factors`.
+    ``xs``, ``weights``, ``means``, ``pc``, ``logdet`` as for :func:`score`.
 
     Returns
     -------
@@ -496,6 +491,24 @@ def block_moments(x0, x1, x2, nb, mu, k, lp, inv, zero, nk, sx, sxx):  # pragma:
     sxx[k, 5] += a22
 
 
+@njit(inline="always")
+def zero_moments(nk, sx, sxx):  # pragma: no cover - compiled
+    """Zero the moment totals of :func:`block_moments` before a pass over the blocks."""
+    nk[:] = 0.0
+    sx[:, :] = 0.0
+    sxx[:, :] = 0.0
+
+
+@njit(inline="always")
+def block_moments_all(x0, x1, x2, nb, mu, lp, ssum, one, zero, nk, sx, sxx):  # pragma: no cover - compiled
+    """The block's moments of every component (:func:`block_moments`), from the E-step's ``lp`` and
+    ``ssum`` (which becomes one over itself; ``one`` and ``zero`` of the block sums' type)."""
+    for j in range(nb):
+        ssum[j] = one / ssum[j]
+    for k in range(lp.shape[0]):
+        block_moments(x0, x1, x2, nb, mu, k, lp, ssum, zero, nk, sx, sxx)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover - compiled
     """EM iterations of a full-covariance mixture, parameters updated in place.
@@ -549,22 +562,15 @@ def em(xs, weights, means, covs, tol, max_iter, reg, trace):  # pragma: no cover
         if not chol_factors(covs, pc, logdet):
             return n_iter, False, False
         component_offsets(weights, logdet, base)
-        nk[:] = 0.0
-        sx[:, :] = 0.0
-        sxx[:, :] = 0.0
+        zero_moments(nk, sx, sxx)
         total = 0.0
         for b0 in range(0, n, BLOCK):
             nb = min(BLOCK, n - b0)
-            x0 = xs[0, b0:b0 + nb]
-            x1 = xs[1, b0:b0 + nb]
-            x2 = xs[2, b0:b0 + nb]
+            x0, x1, x2 = xs[0, b0:b0 + nb], xs[1, b0:b0 + nb], xs[2, b0:b0 + nb]
             block_log_sum_exp(x0, x1, x2, nb, means, pc, base, lp, mx, ssum, tmp, ebits, efloat, no_labels,
                               False)
             total += sum_log_sum_exp(mx, ssum, nb)
-            for j in range(nb):
-                ssum[j] = 1.0 / ssum[j]
-            for k in range(kk):
-                block_moments(x0, x1, x2, nb, means, k, lp, ssum, 0.0, nk, sx, sxx)
+            block_moments_all(x0, x1, x2, nb, means, lp, ssum, 1.0, 0.0, nk, sx, sxx)
         cur = total / n
         trace[it] = cur
         n_iter = it + 1
@@ -702,24 +708,12 @@ def _log_density_f32(x0, x1, x2, nb, mu, pc, base, k, lp, mx_in, mx_out, first):
     bk = base[k]
     if first:
         for j in range(nb):
-            d0 = x0[j] - m0
-            d1 = x1[j] - m1
-            d2 = x2[j] - m2
-            y0 = p0 * d0
-            y1 = p1 * d0 + p2 * d1
-            y2 = p3 * d0 + p4 * d1 + p5 * d2
-            t = bk - _HALF * (y0 * y0 + y1 * y1 + y2 * y2)
+            t = log_density_term(x0[j] - m0, x1[j] - m1, x2[j] - m2, p0, p1, p2, p3, p4, p5, bk, _HALF)
             lp[k, j] = t
             mx_out[j] = t
     else:
         for j in range(nb):
-            d0 = x0[j] - m0
-            d1 = x1[j] - m1
-            d2 = x2[j] - m2
-            y0 = p0 * d0
-            y1 = p1 * d0 + p2 * d1
-            y2 = p3 * d0 + p4 * d1 + p5 * d2
-            t = bk - _HALF * (y0 * y0 + y1 * y1 + y2 * y2)
+            t = log_density_term(x0[j] - m0, x1[j] - m1, x2[j] - m2, p0, p1, p2, p3, p4, p5, bk, _HALF)
             lp[k, j] = t
             m = mx_in[j]
             mx_out[j] = t if t > m else m
@@ -799,15 +793,11 @@ def _em_step_f32(xs, weights, means, covs, reg, scratch):  # pragma: no cover - 
         for a in range(3):
             mu32[k, a] = np.float32(means[k, a])
             means[k, a] = np.float64(mu32[k, a])  # the reference point of this iteration's moments
-    nk[:] = 0.0
-    sx[:, :] = 0.0
-    sxx[:, :] = 0.0
+    zero_moments(nk, sx, sxx)
     total = 0.0
     for b0 in range(0, n, F32_BLOCK):
         nb = min(F32_BLOCK, n - b0)
-        x0 = xs[0, b0:b0 + nb]
-        x1 = xs[1, b0:b0 + nb]
-        x2 = xs[2, b0:b0 + nb]
+        x0, x1, x2 = xs[0, b0:b0 + nb], xs[1, b0:b0 + nb], xs[2, b0:b0 + nb]
         for k in range(kk):
             if k % 2 == 0:
                 _log_density_f32(x0, x1, x2, nb, mu32, pc32, base32, k, lp, mx_b, mx_a, k == 0)
@@ -819,10 +809,7 @@ def _em_step_f32(xs, weights, means, covs, reg, scratch):  # pragma: no cover - 
         for k in range(kk):
             _exp_sum_f32(lp, k, mx, ssum, nb)
         total += _block_log_likelihood_f32(mx, ssum, nb, group)
-        for j in range(nb):
-            ssum[j] = _ONE / ssum[j]
-        for k in range(kk):
-            block_moments(x0, x1, x2, nb, mu32, k, lp, ssum, _ZERO, nk, sx, sxx)
+        block_moments_all(x0, x1, x2, nb, mu32, lp, ssum, _ONE, _ZERO, nk, sx, sxx)
     m_step(nk, sx, sxx, reg, n, weights, means, covs)
     return total / n, True
 
@@ -1050,32 +1037,22 @@ def em_f32_squarem(xs, weights, means, covs, tol, max_iter, reg, trace, jumps): 
     prev = -np.inf  # mean log-likelihood of the last accepted set, whose EM step is in place
     cap = 1.0
     while n_iter < max_iter:
-        # theta0, the parameters in place: the start, or an EM step from the last accepted set.
-        if not _squarem_to_vec(weights, means, covs, v0):
-            return n_iter, n_trace, False, False
-        ll0, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
-        if not ok:
-            return n_iter, n_trace, False, False
-        n_iter += 1
-        trace[n_trace], jumps[n_trace] = ll0, False
-        n_trace += 1
-        if abs(ll0 - prev) < tol:
-            return n_iter, n_trace, True, True
-        prev = ll0
-        if n_iter >= max_iter:
-            break
-        # theta1 = F(theta0).
-        if not _squarem_to_vec(weights, means, covs, v1):
-            return n_iter, n_trace, False, False
-        ll1, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
-        if not ok:
-            return n_iter, n_trace, False, False
-        n_iter += 1
-        trace[n_trace], jumps[n_trace] = ll1, False
-        n_trace += 1
-        if abs(ll1 - prev) < tol:
-            return n_iter, n_trace, True, True
-        prev = ll1
+        # theta0, the parameters in place (the start, or an EM step from the last accepted set), then
+        # theta1 = F(theta0): each saved, then stepped; prev ends as the log-likelihood of theta1.
+        for v in (v0, v1):
+            if n_iter >= max_iter:
+                break
+            if not _squarem_to_vec(weights, means, covs, v):
+                return n_iter, n_trace, False, False
+            ll, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
+            if not ok:
+                return n_iter, n_trace, False, False
+            n_iter += 1
+            trace[n_trace], jumps[n_trace] = ll, False
+            n_trace += 1
+            if abs(ll - prev) < tol:
+                return n_iter, n_trace, True, True
+            prev = ll
         # theta2 = F(theta1) is in place; if it is not positive definite the next evaluation says so.
         if n_iter >= max_iter or not _squarem_to_vec(weights, means, covs, v2):
             continue
@@ -1105,11 +1082,11 @@ def em_f32_squarem(xs, weights, means, covs, tol, max_iter, reg, trace, jumps): 
             llp, ok = _em_step_f32(xs, weights, means, covs, reg, scratch)
             if ok:
                 n_iter += 1
-                # Not "llp < ll1": a NaN log-likelihood is rejected too. F(theta') must also be a
+                # Not "llp < prev": a NaN log-likelihood is rejected too. F(theta') must also be a
                 # mixture the next step can take: positive definite (else the fit would end not ok and
                 # run again in float64), and no component left with less than one point's weight, whose
                 # float32 moments would be noise (a log-weight jump can shrink a weight to 1e-19).
-                accepted = (llp >= ll1 and _all_finite(weights, means, covs)
+                accepted = (llp >= prev and _all_finite(weights, means, covs)
                             and np.min(weights) * n >= 1.0 and _squarem_to_vec(weights, means, covs, v0))
         if accepted:
             # F(theta') is in place; its evaluation and theta' are one EM step apart.
