@@ -1,11 +1,8 @@
 """The results document's paragraphs on the maps: uncertainty and threshold (Table 6) and the methods
 compared (Table 9).
 
-Each function turns one experiment's ``summary.json`` into its paragraph: where we match the paper,
-where we differ and why, and what the truth columns show. Every number of ours in the text comes from the
-summary, and every sentence stating a result of ours is paired with a claim on the numbers it rests on
-(:class:`~terrain_mapping.experiments.claims.Claims`); the paper's numbers come from
-:mod:`terrain_mapping.experiments.paper`.
+Each function turns one experiment's ``summary.json`` into its paragraph, on the rules of
+:mod:`terrain_mapping.experiments.prose_gmm` (numbers from the summary, each result paired with a claim).
 """
 
 from __future__ import annotations

@@ -26,7 +26,14 @@ from terrain_mapping.experiments.case_figures import case_figures
 from terrain_mapping.experiments.paper import TABLE6
 from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
-from terrain_mapping.experiments.tables import Table, change_cells, fmt_seeds, truth_cells, truth_headers
+from terrain_mapping.experiments.tables import (
+    Table,
+    change_cells,
+    change_headers,
+    fmt_seeds,
+    truth_cells,
+    truth_headers,
+)
 
 __all__ = ["CASES", "run_table6"]
 
@@ -105,12 +112,7 @@ def run_table6(setup: ExperimentSetup) -> ExperimentResult:
                     "on" if unc else "off",
                     cond,
                     rule,
-                    *change_cells(
-                        row,
-                        paper_updates=p.get("updated_grids"),
-                        paper_mean=p.get("avg_change_m"),
-                        paper_max=p.get("max_change_m"),
-                    ),
+                    *change_cells(row, p, updates="updated_grids", mean="avg_change_m"),
                     *truth_cells(row),
                 ]
             )
@@ -120,13 +122,7 @@ def run_table6(setup: ExperimentSetup) -> ExperimentResult:
         "uncertainty",
         "update condition",
         "rule",
-        "updated grids",
-        "(paper)",
-        "distinct cells",
-        "avg change (m)",
-        "(paper)",
-        "max change (m)",
-        "(paper)",
+        *change_headers("updated grids", "avg change (m)"),
         *truth_headers(),
     ]
     note = (
@@ -136,14 +132,8 @@ def run_table6(setup: ExperimentSetup) -> ExperimentResult:
         "the scenario's three changes added, for the truth columns. fuse has no τ_alt, so Case 3 is not "
         "repeated for it."
     )
-    table = Table(
-        name="table6",
-        title="Table 6: mapping performance according to uncertainty",
-        rows=rows,
-        headers=headers,
-        cells=cells,
-        note=note,
-    )
+    table = Table(name="table6", title="Table 6: mapping performance according to uncertainty", rows=rows,
+                  headers=headers, cells=cells, note=note)
     figures = {}
     if case1 is not None:
         title = f"Case 1, seed {seeds[0]}"

@@ -195,15 +195,10 @@ def _k_tables(
         "K global = k_max (%)",
         "nested adopted scans",
     ]
-    t7 = Table(
-        name="table7",
-        title="Table 7: average GMM components and high-responsibility scans (rule replace)",
-        rows=rows7,
-        headers=h7,
-        cells=cells7,
-        note=f"Seeds {fmt_seeds(seeds)}; synthetic rows: one terrain realisation per seed. K = final model's "
-        "(after nesting); avg K and K std pooled over all scans of all seeds.",
-    )
+    note7 = (f"Seeds {fmt_seeds(seeds)}; synthetic rows: one terrain realisation per seed. K = final model's "
+             "(after nesting); avg K and K std pooled over all scans of all seeds.")
+    t7 = Table(name="table7", title="Table 7: average GMM components and high-responsibility scans (rule "
+               "replace)", rows=rows7, headers=h7, cells=cells7, note=note7)
     t8 = Table(
         name="table8",
         title="Table 8: distribution of the selected (final) K, % of scans",

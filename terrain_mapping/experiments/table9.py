@@ -32,6 +32,7 @@ from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS,
 from terrain_mapping.experiments.tables import (
     Table,
     change_cells,
+    change_headers,
     fmt,
     fmt_pm,
     fmt_seeds,
@@ -116,12 +117,7 @@ def run_table9(setup: ExperimentSetup) -> ExperimentResult:
             [
                 name,
                 truth,
-                *change_cells(
-                    row,
-                    paper_updates=p.get("total_updates"),
-                    paper_mean=p.get("mean_change_m"),
-                    paper_max=p.get("max_change_m"),
-                ),
+                *change_cells(row, p),
                 fmt_pm(row, "runtime_ms_mean", 1),
                 fmt(1e3 * p["runtime_s"], 1) if p else "n/a",
                 *truth_cells(row),
@@ -130,13 +126,7 @@ def run_table9(setup: ExperimentSetup) -> ExperimentResult:
     headers = [
         "method",
         "truth",
-        "total updates",
-        "(paper)",
-        "distinct cells",
-        "mean change (m)",
-        "(paper)",
-        "max change (m)",
-        "(paper)",
+        *change_headers(),
         "runtime (ms/scan)",
         "(paper)",
         *truth_headers(),
@@ -151,14 +141,8 @@ def run_table9(setup: ExperimentSetup) -> ExperimentResult:
         "range, uniform within ±300 m (radar.outlier_rate = 0.02), to test whether γ suppresses extreme "
         "updates."
     )
-    table = Table(
-        name="table9",
-        title="Table 9: comparison of methods",
-        rows=rows,
-        headers=headers,
-        cells=cells,
-        note=note,
-    )
+    table = Table(name="table9", title="Table 9: comparison of methods", rows=rows, headers=headers,
+                  cells=cells, note=note)
     figures = {
         "Fig. 12: updated grids and azimuth command per scan for each method": _fig12(
             out_dir / "figures", runs

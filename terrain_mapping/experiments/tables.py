@@ -24,6 +24,7 @@ __all__ = [
     "TRUTH_HEADERS",
     "Table",
     "change_cells",
+    "change_headers",
     "fmt",
     "fmt_pm",
     "fmt_seeds",
@@ -70,21 +71,30 @@ def fmt_seeds(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
-def change_cells(row: Mapping[str, Any], *, paper_updates: Any, paper_mean: Any, paper_max: Any) -> list[str]:
+def change_cells(row: Mapping[str, Any], paper: Mapping[str, Any], *, updates: str = "total_updates",
+                 mean: str = "mean_change_m") -> list[str]:
     """The ``CELL_CHANGE_KEYS`` cells of a :func:`seed_stats` row, each but ``distinct_cells`` followed
     by the paper's value: updates, (paper), distinct cells, mean change, (paper), max change, (paper).
 
-    ``paper_updates``, ``paper_mean`` and ``paper_max`` (metres) may be None where the paper has no row.
+    ``paper`` is the paper's row (empty where it has none): its updates under the key ``updates``, its
+    mean change under ``mean`` and its max change under ``max_change_m`` (metres). Headers:
+    :func:`change_headers`.
     """
     return [
         fmt_pm(row, "total_updates", 0),
-        paper_cell(row, "total_updates", paper_updates),
+        paper_cell(row, "total_updates", paper.get(updates)),
         fmt_pm(row, "distinct_cells", 0),
         fmt_pm(row, "mean_change_m"),
-        paper_cell(row, "mean_change_m", paper_mean),
+        paper_cell(row, "mean_change_m", paper.get(mean)),
         fmt_pm(row, "max_change_m"),
-        paper_cell(row, "max_change_m", paper_max),
+        paper_cell(row, "max_change_m", paper.get("max_change_m")),
     ]
+
+
+def change_headers(updates: str = "total updates", mean: str = "mean change (m)") -> list[str]:
+    """The Markdown headers of the :func:`change_cells` columns (the updates and mean change named as
+    the paper's table names them)."""
+    return [updates, "(paper)", "distinct cells", mean, "(paper)", "max change (m)", "(paper)"]
 
 
 def paper_cell(row: Mapping[str, Any], key: str, paper: Any, digits: int = 2) -> str:
