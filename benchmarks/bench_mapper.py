@@ -2,7 +2,7 @@
 and the K sweep vs scikit-learn.
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/bench_mapper.py [--scans 60] [--repeats 5] [--plain-em]``
-(``--plain-em``: the float32 iterations without SQUAREM, to compare).
+(``--plain-em``: the float32 iterations without SQUAREM, ``squarem=False``, to compare).
 Threads are pinned to one before numpy is imported (the targets are for one core).
 
 Terrain-like points: a smooth random surface (a sum of random sinusoids, ~100 m relief) on a 10 km x
@@ -18,13 +18,15 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from terrain_mapping.core import gmm, gmm_kernels  # noqa: E402
+from terrain_mapping.core import gmm, gmm_kernels, nested  # noqa: E402
+from terrain_mapping.core import mapper as mapper_module  # noqa: E402
 from terrain_mapping.core.gmm import _Points, fit_gmm, fit_gmm_bic  # noqa: E402
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
 from terrain_mapping.domain.radar_scan import POINT_FIELDS  # noqa: E402
@@ -143,7 +145,15 @@ def em_iteration_us(n: int, k: int, repeats: int) -> None:
           f"ratio {t64 / t32:4.2f}x")
 
 
-def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool) -> None:
+def plain_em_in_the_mapper() -> None:
+    """Make the mapper's fits (its sweep and the nested sub-sweeps) run ``squarem=False``: MapperConfig has
+    no field for it, so the two modules' ``fit_gmm_sweep`` are rebound for this process."""
+    plain = functools.partial(gmm.fit_gmm_sweep, squarem=False)
+    mapper_module.fit_gmm_sweep = plain
+    nested.fit_gmm_sweep = plain
+
+
+def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool, squarem: bool) -> None:
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import GaussianMixture
 
@@ -156,7 +166,7 @@ def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool) -> No
         ours_t, sk_t = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            ours = fit_gmm_bic(pts, split_init=split_init)
+            ours = fit_gmm_bic(pts, split_init=split_init, squarem=squarem)
             ours_t.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             with warnings.catch_warnings():
@@ -180,9 +190,10 @@ def main() -> None:
     ap.add_argument("--scans", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--plain-em", action="store_true",
-                    help="plain float32 EM iterations instead of SQUAREM's (gmm.SQUAREM = False)")
+                    help="plain float32 EM iterations instead of SQUAREM's (squarem=False)")
     args = ap.parse_args()
-    gmm.SQUAREM = not args.plain_em
+    if args.plain_em:
+        plain_em_in_the_mapper()
     fit_gmm_bic(np.random.default_rng(0).normal(size=(100, 3)))  # compile / load the numba cache
     print("Per-scan mapper time (method gmm, rule replace, nested on), after the window is full, for the "
           "three cold-start schedules:")
@@ -197,7 +208,7 @@ def main() -> None:
     print("K sweep (K = 2..5), cold start, vs sklearn GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1):")
     for n in (1000, 5000):
         for split in (True, False):
-            sweep_vs_sklearn(n, range(5), args.repeats, split)
+            sweep_vs_sklearn(n, range(5), args.repeats, split, squarem=not args.plain_em)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Run: ``PYTHONPATH=. .venv/bin/python benchmarks/eval_gmm_starts.py [--cases 48] [--timing-seeds 5]
 [--only NAME ...] [--lead-check] [--precision] [--plain-em]`` (``--plain-em``: the float32 iterations
-without SQUAREM, to compare).
+without SQUAREM, ``squarem=False``, to compare).
 Threads are pinned to one before numpy is imported. Points: bench_mapper.py's radar scan of its random
 surface (seed s, scan index s % 80). Quality: BIC of the sweep's best vs the best of scikit-learn's
 ``GaussianMixture(full, tol 1e-4, reg 1e-6, n_init 1, random_state 0)`` sweep, in % (negative = ours
@@ -25,6 +25,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import math  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
@@ -43,6 +44,14 @@ from terrain_mapping.core import gmm, gmm_kernels  # noqa: E402
 from terrain_mapping.core.gmm import GmmError, _Points, _split_component, fit_gmm, fit_gmm_bic  # noqa: E402
 
 FAMILIES = ("scan", "window", "test")
+
+
+def use_squarem(on: bool) -> None:
+    """Every fit of this script from now on with ``squarem=on`` (the strategies call the module's
+    ``fit_gmm`` and ``fit_gmm_bic``)."""
+    global fit_gmm, fit_gmm_bic
+    fit_gmm = functools.partial(gmm.fit_gmm, squarem=on)
+    fit_gmm_bic = functools.partial(gmm.fit_gmm_bic, squarem=on)
 
 
 def points(family: str, seed: int, n: int) -> np.ndarray:
@@ -199,7 +208,7 @@ def lead_check(cases: int) -> None:
     'after m iterations drop the start trailing by more than g nats/point', count wrong drops (the
     dropped start ends > 0.005 % BIC better) and the EM iterations the rule would save. Plain EM: its
     trace entry i is the state after i + 1 iterations, which a SQUAREM trace's is not."""
-    gmm.SQUAREM = False
+    use_squarem(False)
     runs = []
     for n in (1000, 5000):
         for case in range(cases):
@@ -289,9 +298,9 @@ def main() -> None:
     ap.add_argument("--precision", action="store_true",
                     help="only float32 vs float64 EM iterations of the default sweep")
     ap.add_argument("--plain-em", action="store_true",
-                    help="plain float32 EM iterations instead of SQUAREM's (gmm.SQUAREM = False)")
+                    help="plain float32 EM iterations instead of SQUAREM's (squarem=False)")
     args = ap.parse_args()
-    gmm.SQUAREM = not args.plain_em
+    use_squarem(not args.plain_em)
     if args.lead_check:
         lead_check(args.cases)
         return

@@ -26,7 +26,8 @@ instead of four; the stopping test keeps scikit-learn's meaning because the floa
 log-likelihood is within 1.4 % of ``tol`` of the float64 one), accelerated by SQUAREM
 (:func:`.gmm_kernels.em_f32_squarem`: an extrapolation along each pair of EM steps, kept only if it
 does not lower the log-likelihood; the stopping test is still applied to one plain EM step, and
-every E-step counts against ``max_iter``); the returned model is scored in
+every E-step counts against ``max_iter``; ``squarem=False`` runs plain :func:`.gmm_kernels.em_f32`, to
+compare); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
 positive definiteness (degenerate points) is run again in float64. ``precision="float64"`` runs every
 iteration in float64. A sweep validates, centres and converts the points once for all its fits.
@@ -54,7 +55,6 @@ from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
     "EM_PRECISIONS",
-    "SQUAREM",
     "EmPrecision",
     "GmmError",
     "InsufficientPointsError",
@@ -78,10 +78,6 @@ _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
-#: Whether the float32 iteration is accelerated by SQUAREM (:func:`.gmm_kernels.em_f32_squarem`);
-#: False runs plain :func:`.gmm_kernels.em_f32` (the benchmarks compare the two). The float64
-#: iteration (fewer than 500 points, a smaller ``tol``, ``precision="float64"``) is plain EM either way.
-SQUAREM = True
 
 
 class GmmError(TerrainMappingError, ValueError):
@@ -160,10 +156,10 @@ class GaussianMixtureModel:
     converged : bool
         Whether EM met ``tol`` within ``max_iter`` iterations.
     n_iter : int
-        EM iterations run (E-steps; with :data:`SQUAREM` rejected extrapolations included).
+        EM iterations run (E-steps; with SQUAREM rejected extrapolations included).
     loglik_trace : ndarray, shape (<= n_iter,)
         Mean log-likelihood per point at the E-step of each iteration (non-decreasing up to rounding);
-        with :data:`SQUAREM`, of each accepted parameter set (as many as ``n_iter`` less the rejected
+        with SQUAREM, of each accepted parameter set (as many as ``n_iter`` less the rejected
         extrapolations).
     n_points : int
         Number of points the model was fitted on.
@@ -354,6 +350,7 @@ def fit_gmm(
     init: GaussianMixtureModel | None = None,
     kmeans_max_iter: int = 100,
     precision: EmPrecision = "auto",
+    squarem: bool = True,
 ) -> GaussianMixtureModel:
     """Fit one full-covariance GMM by EM.
 
@@ -373,6 +370,10 @@ def fit_gmm(
         Lloyd iterations of the initialisation at most.
     precision : {"auto", "float64"}
         Arithmetic of the EM iterations (:data:`EmPrecision`).
+    squarem : bool
+        Accelerate the float32 iteration by SQUAREM (:func:`.gmm_kernels.em_f32_squarem`); False runs
+        plain :func:`.gmm_kernels.em_f32`. The float64 iteration (fewer than 500 points, a smaller
+        ``tol``, ``precision="float64"``) is plain EM either way.
 
     Raises
     ------
@@ -382,12 +383,12 @@ def fit_gmm(
         If a covariance fails the Cholesky factorisation (raise ``reg_covar``).
     """
     return _fit(_Points(points), int(n_components), tol=tol, max_iter=max_iter, reg_covar=reg_covar,
-                seed=seed, init=init, kmeans_max_iter=kmeans_max_iter, precision=precision)
+                seed=seed, init=init, kmeans_max_iter=kmeans_max_iter, precision=precision, squarem=squarem)
 
 
 def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, seed: int,
-         init: GaussianMixtureModel | _Start | None, kmeans_max_iter: int, precision: EmPrecision
-         ) -> GaussianMixtureModel:
+         init: GaussianMixtureModel | _Start | None, kmeans_max_iter: int, precision: EmPrecision,
+         squarem: bool) -> GaussianMixtureModel:
     """:func:`fit_gmm` on points already validated and centred (a sweep's many fits share them); ``init``
     also takes bare (weights, means, covariances) in input units."""
     if precision not in EM_PRECISIONS:
@@ -413,7 +414,7 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
     single = precision == "auto" and tol >= gmm_kernels.F32_TOL_MIN and p.n >= gmm_kernels.F32_N_MIN
     if single:
         start = weights.copy(), means.copy(), covs.copy()
-        if SQUAREM:
+        if squarem:
             jumps = np.empty(max_iter, dtype=np.bool_)
             n_iter, n_trace, converged, ok = gmm_kernels.em_f32_squarem(p.xs32, weights, means, covs, tol,
                                                                         max_iter, reg_covar, trace, jumps)
@@ -454,6 +455,7 @@ def fit_gmm_sweep(
     warm: Mapping[int, GaussianMixtureModel] | None = None,
     split_init: bool = True,
     precision: EmPrecision = "auto",
+    squarem: bool = True,
 ) -> GmmSweep:
     """Fit K = k_min..k_max and keep every model; ``best`` is the minimum BIC.
 
@@ -462,8 +464,8 @@ def fit_gmm_sweep(
     model with one component split in two (:func:`_split_component`) and keeps the better BIC: EM only
     finds a local optimum, and this second, cheap start (it begins near convergence) removes most of
     the bad optima a single k-means start falls into. ``split_init=False`` is scikit-learn's single
-    start (``n_init=1``). ``precision`` is :func:`fit_gmm`'s. Raises :class:`InsufficientPointsError` if no
-    K is possible.
+    start (``n_init=1``). ``precision`` and ``squarem`` are :func:`fit_gmm`'s. Raises
+    :class:`InsufficientPointsError` if no K is possible.
     """
     if not 1 <= k_min <= k_max:
         raise GmmError(f"need 1 <= k_min <= k_max; got k_min={k_min}, k_max={k_max}")
@@ -471,7 +473,7 @@ def fit_gmm_sweep(
 
     def fit(k: int, init: GaussianMixtureModel | _Start | None) -> GaussianMixtureModel:
         return _fit(p, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar, seed=seed, init=init,
-                    kmeans_max_iter=100, precision=precision)
+                    kmeans_max_iter=100, precision=precision, squarem=squarem)
 
     models: dict[int, GaussianMixtureModel] = {}
     skipped: list[int] = []
@@ -540,6 +542,7 @@ def fit_gmm_bic(
     *,
     split_init: bool = True,
     precision: EmPrecision = "auto",
+    squarem: bool = True,
 ) -> GaussianMixtureModel:
     """The minimum-BIC full-covariance GMM over K = k_min..k_max (cold start, deterministic by seed).
 
@@ -557,6 +560,8 @@ def fit_gmm_bic(
         Also start each K from the split K - 1 model and keep the better (see :func:`fit_gmm_sweep`).
     precision : {"auto", "float64"}
         Arithmetic of the EM iterations (:data:`EmPrecision`); the BIC is float64 either way.
+    squarem : bool
+        SQUAREM acceleration of the float32 iteration (:func:`fit_gmm`).
 
     Returns
     -------
@@ -569,5 +574,5 @@ def fit_gmm_bic(
         If fewer than ``k_min`` points are given.
     """
     sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init,
-                          precision=precision)
+                          precision=precision, squarem=squarem)
     return sweep.best

@@ -13,7 +13,7 @@ first call still loads every kernel, about 0.7 s. So:
 
 :func:`warm_up` fits a synthetic window through the same code paths as a scan (the sweep's float32 EM
 with its k-means and split starts, the float64 EM of small point sets, scoring, responsibilities, the
-k-means baseline, and the plain or SQUAREM float32 loop the sweep did not take),
+k-means baseline, and the plain float32 loop of ``squarem=False``),
 so the argument types, and hence the compiled signatures, are the ones a scan uses. It runs once per
 process.
 """
@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from terrain_mapping.core import gmm, gmm_kernels, kmeans_kernels
-from terrain_mapping.core.gmm import GaussianMixtureModel, _Points, fit_gmm, fit_gmm_sweep, kmeans
+from terrain_mapping.core import gmm_kernels, kmeans_kernels
+from terrain_mapping.core.gmm import fit_gmm, fit_gmm_sweep, kmeans
 
 __all__ = ["ENTRY_KERNELS", "cache_directory", "warm_up"]
 
@@ -73,7 +73,7 @@ def warm_up() -> float:
     pts = _synthetic_window(gmm_kernels.F32_N_MIN + 200)
     sweep = fit_gmm_sweep(pts, 2, 3)  # float32 EM, k-means and split starts, float64 BIC
     model = sweep.best
-    _other_float32_em(pts, model)
+    fit_gmm(pts, 2, max_iter=1, squarem=False)  # the plain float32 EM (the sweep's is SQUAREM's)
     model.gamma_max(pts)  # score
     model.responsibilities(pts[:10])  # log_prob
     model.bic_on(pts)  # log_likelihood
@@ -82,18 +82,6 @@ def warm_up() -> float:
     seconds = time.perf_counter() - t0
     logger.debug("GMM kernels ready in %.2f s", seconds)
     return seconds
-
-
-def _other_float32_em(pts: np.ndarray, model: GaussianMixtureModel) -> None:
-    """One iteration of the float32 EM loop the sweep did not run (:data:`.gmm.SQUAREM` selects
-    one): a benchmark or test that switches it then compiles nothing either."""
-    p = _Points(pts)
-    w, mu, cov = model.weights.copy(), model.means - p.origin, model.covariances.copy()
-    trace = np.empty(1)
-    if gmm.SQUAREM:
-        gmm_kernels.em_f32(p.xs32, w, mu, cov, 1e-4, 1, 1e-6, trace)
-    else:
-        gmm_kernels.em_f32_squarem(p.xs32, w, mu, cov, 1e-4, 1, 1e-6, trace, np.empty(1, dtype=np.bool_))
 
 
 def cache_directory() -> Path | None:

@@ -11,7 +11,7 @@ from scipy.stats import multivariate_normal
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from terrain_mapping.core import gmm, gmm_kernels
+from terrain_mapping.core import gmm_kernels
 from terrain_mapping.core.gmm import (
     GaussianMixtureModel,
     GmmError,
@@ -111,10 +111,9 @@ def test_em_log_likelihood_never_decreases(points: np.ndarray) -> None:
         assert np.all(np.diff(trace) >= -1e-9 * np.abs(trace[1:]))
 
 
-def test_em_stops_when_the_mean_log_likelihood_change_is_below_tol(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_em_stops_when_the_mean_log_likelihood_change_is_below_tol() -> None:
     # plain EM: every pair of the trace is one step apart (SQUAREM's pairs: test_gmm_squarem.py)
-    monkeypatch.setattr(gmm, "SQUAREM", False)
-    model = fit_gmm(terrain(5), 3, tol=1e-3)
+    model = fit_gmm(terrain(5), 3, tol=1e-3, squarem=False)
     assert model.converged
     d = np.abs(np.diff(model.loglik_trace))
     assert d[-1] < 1e-3 and np.all(d[:-1] >= 1e-3)
@@ -197,13 +196,12 @@ def test_kmeans_separates_well_separated_blobs() -> None:
         np.testing.assert_allclose(centres[c], pts[labels == c].mean(axis=0))
 
 
-def test_float32_iterations_reach_the_float64_fit_at_the_papers_tol(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_float32_iterations_reach_the_float64_fit_at_the_papers_tol() -> None:
     # The precision of the plain iteration: SQUAREM's extrapolations take another path to the optimum
     # (test_gmm_squarem.py compares its BIC with plain EM's).
-    monkeypatch.setattr(gmm, "SQUAREM", False)
     pts = terrain(10, n=3000)
     for k in (2, 5):
-        single, double = fit_gmm(pts, k), fit_gmm(pts, k, precision="float64")
+        single, double = fit_gmm(pts, k, squarem=False), fit_gmm(pts, k, precision="float64")
         assert not np.array_equal(single.means, double.means)  # the float32 iteration did run
         assert single.bic == pytest.approx(double.bic, rel=1e-6)
         assert single.bic == pytest.approx(single.bic_on(pts), rel=1e-12)  # scored in float64

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terrain_mapping.core import gmm, gmm_kernels
+from terrain_mapping.core import gmm_kernels
 from terrain_mapping.core.gmm import _Points, fit_gmm
 
 from .test_gmm import blobs, terrain, two_level
@@ -76,23 +76,21 @@ def test_max_iter_caps_the_evaluations_rejected_extrapolations_included() -> Non
     assert n_iter == 100 and n_trace < n_iter
 
 
-def test_fit_gmm_reports_evaluations_and_the_accepted_trace(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_fit_gmm_reports_evaluations_and_the_accepted_trace() -> None:
     pts = terrain(1, n=3000)
     model = fit_gmm(pts, 5, tol=0.0, max_iter=9)  # tol 0 < F32_TOL_MIN: float64, plain EM
     assert model.n_iter == model.loglik_trace.size == 9
     model = fit_gmm(pts, 5, max_iter=100)
     assert model.converged and 2 <= model.loglik_trace.size <= model.n_iter <= 100
-    monkeypatch.setattr(gmm, "SQUAREM", False)
-    plain = fit_gmm(pts, 5, max_iter=100)
+    plain = fit_gmm(pts, 5, max_iter=100, squarem=False)
     assert plain.loglik_trace.size == plain.n_iter
 
 
-def test_a_crawling_fit_needs_fewer_evaluations_for_a_bic_no_worse(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_crawling_fit_needs_fewer_evaluations_for_a_bic_no_worse() -> None:
     # Five components on a smooth surface: plain EM creeps for 84 iterations, each gaining about tol.
     pts = terrain(5, n=3000)
     accelerated = fit_gmm(pts, 5, seed=0)
-    monkeypatch.setattr(gmm, "SQUAREM", False)
-    plain = fit_gmm(pts, 5, seed=0)
+    plain = fit_gmm(pts, 5, seed=0, squarem=False)
     assert plain.converged and accelerated.converged
     assert plain.n_iter >= 60 and accelerated.n_iter <= 0.7 * plain.n_iter
     assert accelerated.bic <= plain.bic + 1e-4 * abs(plain.bic)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terrain_mapping.core import gmm
 from terrain_mapping.core.gmm import GaussianMixtureModel, fit_gmm_bic
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper
 from terrain_mapping.core.nested import NestedConfig, component_qualifies, component_statistics, refine_nested
@@ -80,15 +79,13 @@ def cliff(seed: int, n: int = 1500) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_cliff_terrain_is_refined_and_the_nested_model_adopted(seed: int, monkeypatch: pytest.MonkeyPatch
-                                                               ) -> None:
+def test_cliff_terrain_is_refined_and_the_nested_model_adopted(seed: int) -> None:
     # The premise is a global model at the ambiguous optimum (two terraces split across both
     # components). Plain EM lands there on these seeds; SQUAREM reaches it on 0 and 1 but on seed 2 the
     # better one (BIC 46,281 vs 47,915: one terrace alone, two lumped, gamma 0.996), where the refinement
     # is rightly not adopted (as plain EM's on cliff(4)). So the global fit here is plain EM's.
-    monkeypatch.setattr(gmm, "SQUAREM", False)
     pts = cliff(seed)
-    model = fit_gmm_bic(pts, k_min=2, k_max=2)
+    model = fit_gmm_bic(pts, k_min=2, k_max=2, squarem=False)
     result = refine_nested(model, pts)
     assert result.tried and result.adopted
     assert result.k_final > result.k_global == 2
