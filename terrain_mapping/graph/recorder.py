@@ -161,11 +161,6 @@ class BagRecorder:
         """Messages received before the first /clock and not yet written (they wait for its time)."""
         return len(self._held)
 
-    @property
-    def sim_time_ns(self) -> int | None:
-        """The log time the next message gets, ns since the epoch (None before any /clock or start)."""
-        return self._now_ns
-
     def _note_clock(self, data: bytes) -> None:
         try:
             stamp = deserialize_message(data, Clock).clock

@@ -228,12 +228,6 @@ class GeoView:
         """Axes aspect (display length of 1° lat over 1° lon) that makes a metre look the same both ways."""
         return 1.0 / math.cos(math.radians(self.lat_mid))
 
-    @property
-    def cell_m(self) -> tuple[float, float]:
-        """Cell size (east, north), metres."""
-        mx, my = self.m_per_deg
-        return self.grid.dlon_deg * mx, self.grid.dlat_deg * my
-
     def box_around(
         self, latlon: Sequence[NDArray[np.floating]], margin_m: float
     ) -> tuple[float, float, float, float] | None:

@@ -215,10 +215,6 @@ class TileIndex:
         """Tiles holding a post inside ``bounds`` = (west, south, east, north), degrees."""
         return self.overlapping(self.lattice.index_range(bounds))
 
-    def by_name(self, name: str) -> TileInfo | None:
-        """The first tile of this output name, or None."""
-        return next((t for t in self.tiles if t.name == name), None)
-
 
 def is_tiled_source(source: object) -> bool:
     """True for what :func:`open_tile_index` opens: a directory, a ``.vrt`` path, or a list of paths."""
