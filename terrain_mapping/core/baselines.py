@@ -49,7 +49,7 @@ from typing import Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core.elevation_map import ElevationMap, MapUpdates
+from terrain_mapping.core.elevation_map import TAU_ALT_M, ElevationMap, MapUpdates
 from terrain_mapping.core.gmm import kmeans
 
 __all__ = ["KMEANS_READINGS", "KmeansReading", "averaging_update", "kmeans_features", "kmeans_update",
@@ -68,7 +68,7 @@ def _cell_means(lin: NDArray[np.int64], z: NDArray[np.float64]
 
 
 def averaging_update(emap: ElevationMap, scan_id: int, *, rows: NDArray[np.int64], cols: NDArray[np.int64],
-                     z: NDArray[np.float64], tau_alt: float = 3.0) -> MapUpdates:
+                     z: NDArray[np.float64], tau_alt: float = TAU_ALT_M) -> MapUpdates:
     """Grid-cell averaging of the scan's points.
 
     Parameters
@@ -135,7 +135,7 @@ def kmeans_features(window_xyz: NDArray[np.float64], reading: KmeansReading) -> 
 
 def kmeans_update(emap: ElevationMap, scan_id: int, *, window_xyz: NDArray[np.float64],
                   current_xyz: NDArray[np.float64], rows: NDArray[np.int64], cols: NDArray[np.int64],
-                  n_clusters: int = 3, seed: int = 0, tau_alt: float = 3.0,
+                  n_clusters: int = 3, seed: int = 0, tau_alt: float = TAU_ALT_M,
                   reading: KmeansReading = "spatial") -> MapUpdates:
     """K-means on the window, averaging inside each cluster per cell for the current scan's points.
 

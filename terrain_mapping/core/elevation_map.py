@@ -40,10 +40,14 @@ from terrain_mapping.core.change_regions import ChangeRegions
 from terrain_mapping.core.fuse import FuseDecision, FuseEvidence
 from terrain_mapping.domain.errors import TerrainMappingError
 
-__all__ = ["MapInputError", "MapUpdates", "ElevationMap"]
+__all__ = ["TAU_ALT_M", "TAU_GAMMA", "MapInputError", "MapUpdates", "ElevationMap"]
 
 logger = logging.getLogger(__name__)
 
+#: The paper's thresholds of rule ``replace`` (§2.1.3): a point updates its cell when it differs from it by
+#: more than ``TAU_ALT_M`` metres and its γ_max exceeds ``TAU_GAMMA`` (the γ threshold of ``fuse`` too).
+TAU_ALT_M = 3.0
+TAU_GAMMA = 0.8
 #: The largest magnitude an input value (height, σ, γ) may have to be used at all.
 MAX_INPUT_MAGNITUDE = 1e15
 #: The smallest 1-σ a fuse rule believes of a point, metres: no radar return locates a post to better
@@ -275,7 +279,7 @@ class ElevationMap:
 
     # ------------------------------------------------------------------------------------------------
     def apply_replace(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
-                      tau_alt: float = 3.0, tau_gamma: float = 0.8) -> MapUpdates:
+                      tau_alt: float = TAU_ALT_M, tau_gamma: float = TAU_GAMMA) -> MapUpdates:
         """The paper's rule on the points of one scan.
 
         Parameters
@@ -302,7 +306,7 @@ class ElevationMap:
         return self._write(scan_id, lin[first], new=zz[first], gamma=gg[first])
 
     def apply_cell_values(self, scan_id: int, *, rows: object, cols: object, values: object,
-                          tau_alt: float = 3.0) -> MapUpdates:
+                          tau_alt: float = TAU_ALT_M) -> MapUpdates:
         """Write one value per cell where it differs from the cell by more than ``tau_alt`` (baselines).
 
         ``rows, cols`` must name each cell at most once; the records' γ is NaN (baselines have none).
@@ -317,7 +321,7 @@ class ElevationMap:
         return self._write(scan_id, lin[q][order], new=vv[q][order], gamma=np.full(order.shape[0], np.nan))
 
     def apply_fuse(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
-                   sigma: object, tau_gamma: float = 0.8, gate_k: float = 3.0,
+                   sigma: object, tau_gamma: float = TAU_GAMMA, gate_k: float = 3.0,
                    change_k: float = 4.0, min_reset_points: int = 2,
                    regions: ChangeRegions | None = None) -> MapUpdates:
         """Our rule under its stated error model (:mod:`terrain_mapping.core.fuse`).
@@ -380,7 +384,7 @@ class ElevationMap:
         return cells[order], value[order], variance[order], gamma[order]
 
     def apply_fuse_sigma_v(self, scan_id: int, *, rows: object, cols: object, z: object, gamma: object,
-                           sigma_v: object, tau_gamma: float = 0.8, change_k: float = 3.0,
+                           sigma_v: object, tau_gamma: float = TAU_GAMMA, change_k: float = 3.0,
                            min_reset_points: int = 1) -> MapUpdates:
         """The ``fuse`` rule before its stated error model, kept to measure the change against.
 

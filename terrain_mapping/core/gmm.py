@@ -55,6 +55,9 @@ from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
     "EM_PRECISIONS",
+    "MAX_ITER",
+    "REG_COVAR",
+    "TOL",
     "EmPrecision",
     "GmmError",
     "InsufficientPointsError",
@@ -78,6 +81,12 @@ _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
+#: The paper's EM settings (scikit-learn's defaults), the defaults of every fit: converged when the mean
+#: log-likelihood per point changes by less than ``TOL``, at most ``MAX_ITER`` iterations, ``REG_COVAR``
+#: (squared input units) added to every covariance diagonal.
+TOL = 1e-4
+MAX_ITER = 100
+REG_COVAR = 1e-6
 
 
 class GmmError(TerrainMappingError, ValueError):
@@ -343,9 +352,9 @@ def fit_gmm(
     points: object,
     n_components: int,
     *,
-    tol: float = 1e-4,
-    max_iter: int = 100,
-    reg_covar: float = 1e-6,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
+    reg_covar: float = REG_COVAR,
     seed: int = 0,
     init: GaussianMixtureModel | None = None,
     kmeans_max_iter: int = 100,
@@ -448,10 +457,10 @@ def fit_gmm_sweep(
     k_min: int = 2,
     k_max: int = 5,
     *,
-    tol: float = 1e-4,
-    max_iter: int = 100,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
     seed: int = 0,
-    reg_covar: float = 1e-6,
+    reg_covar: float = REG_COVAR,
     warm: Mapping[int, GaussianMixtureModel] | None = None,
     split_init: bool = True,
     precision: EmPrecision = "auto",
@@ -536,8 +545,8 @@ def fit_gmm_bic(
     points: object,
     k_min: int = 2,
     k_max: int = 5,
-    tol: float = 1e-4,
-    max_iter: int = 100,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
     seed: int = 0,
     *,
     split_init: bool = True,

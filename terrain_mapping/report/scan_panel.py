@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from terrain_mapping.core.elevation_map import TAU_GAMMA
 from terrain_mapping.report.figures import new_figure, save_figure
 from terrain_mapping.report.map_figures import plot_error_maps, plot_terrain_updates
 from terrain_mapping.run.metrics import METRIC_GLOSSARY, METRICS_KEYS, RUNTIME_KEYS
@@ -27,7 +28,7 @@ def plot_scan_panel(
     path: str | Path,
     scans: Sequence[ScanLog],
     *,
-    tau_gamma: float = 0.8,
+    tau_gamma: float = TAU_GAMMA,
     title: str = "Mapping performance per scan",
     dpi: int = 120,
 ) -> Path:
