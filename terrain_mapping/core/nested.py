@@ -28,15 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from terrain_mapping.core.gmm import (
-    MAX_ITER,
-    REG_COVAR,
-    TOL,
-    GaussianMixtureModel,
-    GmmError,
-    fit_gmm_sweep,
-    n_parameters,
-)
+from terrain_mapping.core import gmm
+from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep, n_parameters
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
 
@@ -175,9 +168,9 @@ def refine_nested(
     points: NDArray[np.float64],
     config: NestedConfig | None = None,
     *,
-    tol: float = TOL,
-    max_iter: int = MAX_ITER,
-    reg_covar: float = REG_COVAR,
+    tol: float = gmm.TOL,
+    max_iter: int = gmm.MAX_ITER,
+    reg_covar: float = gmm.REG_COVAR,
     seed: int = 0,
     bic_global: float | None = None,
 ) -> NestedResult:
