@@ -48,8 +48,9 @@ FLOORS: tuple[tuple[str, int, str], ...] = (
 #: The package's own ``__init__`` sits on no floor and may import nothing of the project.
 TOP = "terrain_mapping"
 
-#: Modules that may import rclpy (the nodes, the node skeleton, and the application parts that run a
-#: graph). Everything else must stay usable without ROS (DESIGN §2).
+#: Modules that may import rclpy (the nodes; on the ROS floor the node skeleton, parameters, logging, the
+#: diagnostics reporter and the nodes' base; the graph runner, recorder and player; the launcher and its
+#: parameter files; the CLI). Everything else must stay usable without ROS (DESIGN §2).
 RCLPY_ALLOWED = (
     "terrain_mapping.ros.params",
     "terrain_mapping.ros.node_main",

@@ -5,9 +5,9 @@ Fig. 12), ``fuse`` (ours: no harm to an accurate map, :mod:`terrain_mapping.expe
 ``changes`` (ours: repairing the terrain that changed, :mod:`terrain_mapping.experiments.changes`) run the
 pure-Python closed loop over the scenarios of ``config/experiments/`` for several seeds,
 and write each table as CSV and Markdown beside the paper's numbers, extended with the truth columns of
-metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all
-four into ``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything
-and writes it.
+metrics.json. :func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of every
+experiment of :data:`EXPERIMENTS` into ``docs/results.md``; ``python -m terrain_mapping.experiments all
+--out DIR`` runs everything and writes it.
 """
 
 from __future__ import annotations

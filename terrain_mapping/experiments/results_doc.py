@@ -1,10 +1,12 @@
 """``docs/results.md``: the results section generated from the experiments' outputs.
 
 :func:`write_results_doc` reads ``ROOT/<experiment>/summary.json`` (written by
-:func:`terrain_mapping.experiments.run_experiment` for table5, table6, table7, table9), puts each table
-beside the paper's numbers (the tables already carry them) and writes one paragraph per table on where
-we match, where we differ and why, and what the truth columns show
-(:mod:`~terrain_mapping.experiments.prose_gmm`, :mod:`~terrain_mapping.experiments.prose_maps`). Every
+:func:`terrain_mapping.experiments.run_experiment`) of every experiment of
+:data:`~terrain_mapping.experiments.EXPERIMENTS`, puts each table beside the paper's numbers (the tables
+already carry them) and writes one paragraph per experiment on where we match, where we differ and why,
+and what the truth columns show (:mod:`~terrain_mapping.experiments.prose_gmm`,
+:mod:`~terrain_mapping.experiments.prose_maps`, :mod:`~terrain_mapping.experiments.prose_fuse`,
+:mod:`~terrain_mapping.experiments.prose_changes`). Every
 number of ours in the prose comes from the runs, and every sentence that states a result is checked on
 them (:class:`~terrain_mapping.experiments.claims.Claims`): if a claim no longer holds, the document is
 not written and the error names each failed claim with its numbers.

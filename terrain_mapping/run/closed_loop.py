@@ -1,8 +1,12 @@
 """The closed loop of the three cores, without ROS: radar → mapper → controller → radar.
 
 This is the reference the ROS graph is checked against (same scenario and seed → identical updates), and
-the fast path for experiments. It builds the world with :mod:`radar_sim.scenario_terrain` exactly as the
-nodes do, and goes through the same helpers for the controller input and the statistics.
+the fast path for experiments. Its :func:`build_world` is what the graph runner builds its nodes' cores
+with; the terrain comes from :func:`radar_sim.scenario_terrain.build_scenario_terrain`, as in a
+standalone ``radar_sim`` node (a standalone ``terrain_mapper`` reads its preload from
+``map.terrain_source`` through the same :func:`~terrain_mapping.domain.preload_error.preload_posts`).
+The loop goes through the nodes' helpers for the controller input
+(:func:`scan_controller.stats_input.controller_input`).
 """
 
 from __future__ import annotations
