@@ -141,10 +141,8 @@ def kmeans_update(emap: ElevationMap, scan_id: int, *, window_xyz: NDArray[np.fl
 
     Parameters
     ----------
-    emap : ElevationMap
-        The map to update in place.
-    scan_id : int
-        Id of the scan.
+    emap, scan_id
+        As for :func:`averaging_update`.
     window_xyz : ndarray, shape (M, 3)
         Window points the clusters are fitted on, map frame metres.
     current_xyz : ndarray, shape (N, 3)

@@ -122,7 +122,21 @@ class TileLattice:
 
 
 @dataclass(frozen=True)
-class TileInfo:
+class _TileFile:
+    """What a tile (or chunk) is as a file: the fields of :class:`TileInfo` up to ``cols``."""
+
+    key: str
+    path: Path
+    kind: TileKind
+    name: str
+    level: int | None
+    window: tuple[int, int, int, int] | None
+    rows: int
+    cols: int
+
+
+@dataclass(frozen=True)
+class TileInfo(_TileFile):
     """One tile (or chunk of a large raster) of a tiled source, placed on the lattice.
 
     Attributes
@@ -146,14 +160,6 @@ class TileInfo:
         Lattice posts per native post (1 unless the tile is coarser than the lattice).
     """
 
-    key: str
-    path: Path
-    kind: TileKind
-    name: str
-    level: int | None
-    window: tuple[int, int, int, int] | None
-    rows: int
-    cols: int
     i0: int
     j0: int
     step_i: int = 1
@@ -244,17 +250,9 @@ def _dted_files(root: Path) -> list[tuple[int, int, int, Path]]:
 
 
 @dataclass(frozen=True)
-class _Native:
+class _Native(_TileFile):
     """A tile before it is placed on the lattice: its native posts, NW post and spacing in degrees."""
 
-    key: str
-    path: Path
-    kind: TileKind
-    name: str
-    level: int | None
-    window: tuple[int, int, int, int] | None
-    rows: int
-    cols: int
     north: float
     west: float
     dlat: float
@@ -344,9 +342,8 @@ def _place(raw: list[_Native], source: str) -> TileIndex:
     tiles = []
     for r in raw:
         fi, fj = lattice.fractional_index(r.north, r.west)
-        tiles.append(TileInfo(key=r.key, path=r.path, kind=r.kind, name=r.name, level=r.level,
-                              window=r.window, rows=r.rows, cols=r.cols,
-                              i0=_integer(float(fi), "north-west post", r.key),
+        file = {f.name: getattr(r, f.name) for f in dataclasses.fields(_TileFile)}
+        tiles.append(TileInfo(**file, i0=_integer(float(fi), "north-west post", r.key),
                               j0=_integer(float(fj), "north-west post", r.key),
                               step_i=_integer(r.dlat / dlat, "latitude spacing ratio", r.key),
                               step_j=_integer(r.dlon / dlon, "longitude spacing ratio", r.key)))
