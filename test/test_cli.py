@@ -22,26 +22,12 @@ from .helpers import REPO, SMALL
 CLI = Path(sys.executable).with_name("terrain-mapping")
 
 METRICS_KEYS = {
-    "scans",
-    "method",
-    "total_updates",
-    "mean_change_m",
-    "max_change_m",
-    "runtime_ms",
-    "rmse_before_m",
-    "rmse_after_m",
-    "changed_rmse_before_m",
-    "changed_rmse_after_m",
-    "false_update_rate",
-    "max_abs_error_after_m",
-    "k_histogram",
-    "mean_responsibility",
-    "scans_resp_ge_085_pct",
-    "nested_adopted_scans",
-    "azimuth_deg",
+    "scans", "method", "total_updates", "mean_change_m", "max_change_m", "runtime_ms", "rmse_before_m",
+    "rmse_after_m", "changed_rmse_before_m", "changed_rmse_after_m", "false_update_rate",
+    "max_abs_error_after_m", "k_histogram", "mean_responsibility", "scans_resp_ge_085_pct",
+    "nested_adopted_scans", "azimuth_deg",
     # beside the design's keys: what tells two runs of one scenario apart
-    "update_rule",
-    "radar_preset",
+    "update_rule", "radar_preset",
 }
 
 

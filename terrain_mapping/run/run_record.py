@@ -56,15 +56,10 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
-class UpdateBlock:
-    """The cells one scan updated (arrays of equal length, as in :class:`MapUpdates`)."""
+class UpdateBlock(MapUpdates):
+    """The cells one scan updated: its :class:`MapUpdates` and the scan's id."""
 
     scan_id: int
-    rows: NDArray[np.int64]
-    cols: NDArray[np.int64]
-    old: NDArray[np.float32]
-    new: NDArray[np.float32]
-    gamma: NDArray[np.float32]
 
     @classmethod
     def of(cls, scan_id: int, updates: MapUpdates) -> UpdateBlock:
