@@ -45,7 +45,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -541,47 +541,11 @@ def _split_parameters(model: GaussianMixtureModel, j: int | None = None) -> _Sta
     return weights, means, covs
 
 
-def fit_gmm_bic(
-    points: object,
-    k_min: int = 2,
-    k_max: int = 5,
-    tol: float = TOL,
-    max_iter: int = MAX_ITER,
-    seed: int = 0,
-    *,
-    split_init: bool = True,
-    precision: EmPrecision = "auto",
-    squarem: bool = True,
-) -> GaussianMixtureModel:
-    """The minimum-BIC full-covariance GMM over K = k_min..k_max (cold start, deterministic by seed).
+def fit_gmm_bic(points: object, k_min: int = 2, k_max: int = 5, **sweep: Any) -> GaussianMixtureModel:
+    """The minimum-BIC full-covariance GMM over K = k_min..k_max: ``fit_gmm_sweep(points, k_min, k_max,
+    **sweep).best`` (cold start unless ``warm`` is given, deterministic by ``seed``).
 
-    Parameters
-    ----------
-    points : array_like, shape (N, 3)
-        Finite points, map frame ENU metres.
-    k_min, k_max : int
-        Range of K, inclusive.
-    tol, max_iter : float, int
-        EM convergence on the mean log-likelihood per point, and the iteration cap.
-    seed : int
-        Initialisation seed.
-    split_init : bool
-        Also start each K from the split K - 1 model and keep the better (see :func:`fit_gmm_sweep`).
-    precision : {"auto", "float64"}
-        Arithmetic of the EM iterations (:data:`EmPrecision`); the BIC is float64 either way.
-    squarem : bool
-        SQUAREM acceleration of the float32 iteration (:func:`fit_gmm`).
-
-    Returns
-    -------
-    GaussianMixtureModel
-        ``bic`` is on ``points``; ``responsibilities(points)`` gives (N, K).
-
-    Raises
-    ------
-    InsufficientPointsError
-        If fewer than ``k_min`` points are given.
+    ``bic`` is on ``points``; ``responsibilities(points)`` gives (N, K). Raises
+    :class:`InsufficientPointsError` if fewer than ``k_min`` points are given.
     """
-    sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init,
-                          precision=precision, squarem=squarem)
-    return sweep.best
+    return fit_gmm_sweep(points, k_min, k_max, **sweep).best
