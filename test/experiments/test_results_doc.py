@@ -14,25 +14,20 @@ from terrain_mapping.experiments.results_doc import write_results_doc
 
 # Table 6 means as the full runs give them (rounded): (case, rule, truth) -> metric -> mean over seeds.
 _P, _C = "DEM (paper)", "DEM + changes"
+_KEYS = ("total_updates", "mean_change_m", "max_change_m", "rmse_before_m", "rmse_after_m",
+         "changed_rmse_before_m", "changed_rmse_after_m", "false_update_rate")
+_ROWS = (  # case, rule, truth, then the means of _KEYS (the rows on the paper's truth: the first three)
+    ("Case 1", "replace", _P, 1219, 12.07, 59.1),
+    ("Case 2", "replace", _P, 772, 5.76, 22.4),
+    ("Case 3", "replace", _P, 1537, 3.86, 22.4),
+    ("Case 1", "replace", _C, 1229, 12.3, 57.4, 2.74, 10.5, 13.06, 10.42, 0.753),
+    ("Case 1", "fuse", _C, 1671, 0.31, 28.8, 2.74, 2.45, 13.06, 11.44, 0.008),
+    ("Case 2", "replace", _C, 796, 6.01, 27.6, 2.12, 3.23, 12.55, 2.85, 0.756),
+    ("Case 2", "fuse", _C, 2163, 0.17, 20.5, 2.12, 1.39, 12.55, 8.27, 0.0),
+    ("Case 3", "replace", _C, 1554, 4.02, 27.6, 2.12, 3.39, 12.55, 2.83, 0.753),
+)
 TABLE6_MEANS: dict[tuple[str, str, str], dict[str, float]] = {
-    ("Case 1", "replace", _P): {"total_updates": 1219, "mean_change_m": 12.07, "max_change_m": 59.1},
-    ("Case 2", "replace", _P): {"total_updates": 772, "mean_change_m": 5.76, "max_change_m": 22.4},
-    ("Case 3", "replace", _P): {"total_updates": 1537, "mean_change_m": 3.86, "max_change_m": 22.4},
-    ("Case 1", "replace", _C): {"total_updates": 1229, "mean_change_m": 12.3, "max_change_m": 57.4,
-                                "rmse_before_m": 2.74, "rmse_after_m": 10.5, "changed_rmse_before_m": 13.06,
-                                "changed_rmse_after_m": 10.42, "false_update_rate": 0.753},
-    ("Case 1", "fuse", _C): {"total_updates": 1671, "mean_change_m": 0.31, "max_change_m": 28.8,
-                             "rmse_before_m": 2.74, "rmse_after_m": 2.45, "changed_rmse_before_m": 13.06,
-                             "changed_rmse_after_m": 11.44, "false_update_rate": 0.008},
-    ("Case 2", "replace", _C): {"total_updates": 796, "mean_change_m": 6.01, "max_change_m": 27.6,
-                                "rmse_before_m": 2.12, "rmse_after_m": 3.23, "changed_rmse_before_m": 12.55,
-                                "changed_rmse_after_m": 2.85, "false_update_rate": 0.756},
-    ("Case 2", "fuse", _C): {"total_updates": 2163, "mean_change_m": 0.17, "max_change_m": 20.5,
-                             "rmse_before_m": 2.12, "rmse_after_m": 1.39, "changed_rmse_before_m": 12.55,
-                             "changed_rmse_after_m": 8.27, "false_update_rate": 0.0},
-    ("Case 3", "replace", _C): {"total_updates": 1554, "mean_change_m": 4.02, "max_change_m": 27.6,
-                                "rmse_before_m": 2.12, "rmse_after_m": 3.39, "changed_rmse_before_m": 12.55,
-                                "changed_rmse_after_m": 2.83, "false_update_rate": 0.753},
+    (case, rule, truth): dict(zip(_KEYS, means, strict=False)) for case, rule, truth, *means in _ROWS
 }
 
 
@@ -67,7 +62,7 @@ def test_numbers_that_support_every_claim_give_the_document(tmp_path: Path) -> N
     root = write_summary(tmp_path / "out", table6_summary())
     doc = write_results_doc(root, tmp_path / "results.md").read_text()
     assert "## Table 6" in doc and "*What the truth shows*" in doc and "does not hold" not in doc
-    assert "Not run" in doc  # the other three experiments
+    assert "Not run" in doc  # the other experiments
 
 
 @pytest.mark.parametrize(
