@@ -32,12 +32,6 @@ from ..ros_helpers import ros_session, spin_for, spin_until
 scenario, terrain = small_scenario_fixtures()
 
 
-@pytest.fixture
-def world(scenario, terrain):
-    """A fresh mapper (and radar) on the shared terrain."""
-    return build_world(scenario, terrain=terrain)
-
-
 class Probe:
     """Publishes RadarScans; collects stats, updates and elevation grids."""
 

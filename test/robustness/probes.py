@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import AzimuthCommand, GridUpdate, MapperStats, RadarScan
 
+from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import node_statuses_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import NodeStatus
 
-from ..ros_helpers import spin_until
+from ..ros_helpers import ros_session, spin_until
 
 
 class Probe:
@@ -53,6 +56,18 @@ class Probe:
         """Wait until the probe's ``publisher_attr`` publisher is matched by a reader."""
         publisher = getattr(self, publisher_attr)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout_s=timeout_s)
+
+
+@contextmanager
+def probed_mapper(world) -> Iterator[tuple[TerrainMapperNode, Probe, object]]:
+    """``(mapper, probe, executor)`` in a fresh ROS session: a mapper node on ``world`` and a probe whose
+    scan publisher it reads (matched already)."""
+    with ros_session() as (context, executor):
+        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
+        executor.add_node(mapper)
+        probe = Probe(context, executor)
+        probe.wait_for(executor, "scan_pub")
+        yield mapper, probe, executor
 
 
 def scan_msg(world, scan_id: int, *, limit_deg: float = 1.0) -> RadarScan:

@@ -25,16 +25,11 @@ from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
-from .probes import Probe, scan_msg, stats_msg
+from .probes import Probe, probed_mapper, scan_msg, stats_msg
 
 scenario, terrain = small_scenario_fixtures()
 
 COMMON_KEYS = {"inputs_received", "inputs_rejected", "processing_ms_mean", "processing_ms_max"}
-
-
-@pytest.fixture
-def world(scenario, terrain):
-    return build_world(scenario, terrain=terrain)
 
 
 def mangle(msg, rng: np.random.Generator):
@@ -79,11 +74,7 @@ def test_the_mapper_survives_a_fuzz_of_malformed_clouds_and_answers_the_next_val
     rng = np.random.default_rng(11)
     n_bad = 60
     bad = [mangle(scan_msg(world, k), rng) for k in range(n_bad)]
-    with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
-        executor.add_node(mapper)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "scan_pub")
+    with probed_mapper(world) as (mapper, probe, executor):
         for msg in bad:
             probe.scan_pub.publish(msg)
         probe.scan_pub.publish(scan_msg(world, n_bad))
@@ -136,11 +127,7 @@ def _empty_frame(msg):
 def test_a_spoiled_scan_is_skipped_and_counted_and_the_mapper_answers_the_next(world, spoil, reason):
     bad = scan_msg(world, 0)
     spoil(bad)
-    with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
-        executor.add_node(mapper)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "scan_pub")
+    with probed_mapper(world) as (mapper, probe, executor):
         probe.scan_pub.publish(bad)
         probe.scan_pub.publish(scan_msg(world, 1))
         assert spin_until(executor, lambda: probe.stats, timeout_s=20)

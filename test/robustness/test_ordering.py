@@ -5,11 +5,8 @@ from __future__ import annotations
 
 import math
 
-import pytest
-
 from scan_controller.node import ScanControllerNode
 from scan_controller.policy import ControllerInput, make_policy
-from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros.diagnostics import (
     MAX_SCAN_GAP,
     REASON_SCAN_ID_BACKWARDS,
@@ -17,11 +14,10 @@ from terrain_mapping.ros.diagnostics import (
     REASON_SCAN_ID_JUMP,
     ScanSequence,
 )
-from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
-from .probes import Probe, scan_msg, stats_msg
+from .probes import Probe, probed_mapper, scan_msg, stats_msg
 
 scenario, terrain = small_scenario_fixtures()
 
@@ -121,19 +117,10 @@ def test_a_gap_still_restarts_the_streaks_and_runs_the_reset_clock():
 
 
 # -- the nodes in-process ---------------------------------------------------------------------------
-@pytest.fixture
-def world(scenario, terrain):
-    return build_world(scenario, terrain=terrain)
-
-
 def test_the_mapper_skips_duplicated_and_backwards_scan_ids_and_accepts_a_gap(world):
     ids = [0, 1, 1, 0, 2, 5, 3, 6]
     msgs = [scan_msg(world, k) for k in ids]
-    with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
-        executor.add_node(mapper)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "scan_pub")
+    with probed_mapper(world) as (mapper, probe, executor):
         for msg in msgs:
             probe.scan_pub.publish(msg)
         assert spin_until(executor, lambda: mapper.health.received == len(ids), timeout_s=30)

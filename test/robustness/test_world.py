@@ -21,14 +21,9 @@ from terrain_mapping.run.run_record import run_record_from_bag
 from .. import bag_topics
 from ..helpers import run_lockstep_graph, small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_for, spin_until
-from .probes import Probe, scan_msg
+from .probes import Probe, probed_mapper, scan_msg
 
 scenario, terrain = small_scenario_fixtures()
-
-
-@pytest.fixture
-def world(scenario, terrain):
-    return build_world(scenario, terrain=terrain)
 
 
 @pytest.fixture(scope="module")
@@ -83,11 +78,7 @@ def test_a_mapper_takes_scans_of_its_own_map_and_of_an_unknown_one(world):
         world.radar.scan(2, 1.0), map_origin_deg=(world.grid.frame.lat0_deg + 1e-5, world.grid.frame.lon0_deg)
     ))
     assert not unknown.map_origin_valid
-    with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
-        executor.add_node(mapper)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "scan_pub")
+    with probed_mapper(world) as (mapper, probe, executor):
         for msg in (own, unknown, shifted):
             probe.scan_pub.publish(msg)
         assert spin_until(executor, lambda: mapper.health.received == 3, timeout_s=20)

@@ -19,7 +19,6 @@ from terrain_mapping.core.mapper import TerrainMapper
 from terrain_mapping.domain.errors import ConfigError
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
-from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
 from ..ros_helpers import ros_session, spin_until
@@ -27,11 +26,6 @@ from ..ros_helpers import ros_session, spin_until
 scenario, terrain = small_scenario_fixtures()
 
 ROSOUT = "/rosout"
-
-
-@pytest.fixture
-def world(scenario, terrain):
-    return build_world(scenario, terrain=terrain)
 
 
 def mapper_node(world, context, **kwargs) -> TerrainMapperNode:

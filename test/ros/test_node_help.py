@@ -20,7 +20,6 @@ from terrain_mapping.nodes import terrain_mapper as mapper_module
 from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_help import render_help
-from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import REPO, small_scenario_fixtures
 from ..install_layout import VENV_SCRIPTS
@@ -92,11 +91,6 @@ def test_the_mapper_help_names_its_service_and_marks_its_path_parameter():
     assert "/terrain_mapper/save_map  terrain_mapping_msgs/srv/SaveMap" in text
     assert "map.terrain_source (string, default \"\", allowed any text)  [read-only, path]" in text
     assert "package://terrain_mapping/config/demo.yaml" in text
-
-
-@pytest.fixture
-def world(scenario, terrain):
-    return build_world(scenario, terrain=terrain)
 
 
 #: Endpoints every rclpy node has, which the help mentions as a whole.
