@@ -9,6 +9,10 @@ from contextlib import contextmanager
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from terrain_mapping.ros import topics
 
 
 @contextmanager
@@ -59,3 +63,15 @@ def ros_session() -> Iterator[tuple]:
 def spin_for(executor, seconds: float) -> None:
     """Spin for a bounded time (to give a message that must be ignored the chance to act)."""
     spin_until(executor, lambda: False, timeout_s=seconds)
+
+
+def late_subscriber(context: Context, executor: SingleThreadedExecutor, msg_type: type, topic: str,
+                    qos: QoSProfile | None = None) -> list:
+    """What a node that joins now receives on ``topic`` (the list fills as the executor spins): a latched
+    topic hands it its last message. ``qos``: default the topic's subscriber profile."""
+    node = Node("late", context=context)
+    executor.add_node(node)
+    received: list = []
+    node.create_subscription(msg_type, topic, received.append,
+                             qos or topics.qos_for_topic(topic, role="subscriber"))
+    return received

@@ -30,7 +30,7 @@ from terrain_mapping.run.replay import replay_bag, scenario_from_bag
 
 from .. import bag_topics
 from ..helpers import REPO, run_lockstep_graph, small_scenario_fixtures, without_runtime
-from ..ros_helpers import ros_session, spin_until
+from ..ros_helpers import late_subscriber, ros_session, spin_until
 
 PER_SCAN_TOPICS = sorted(bag_topics.PER_SCAN_TOPICS)
 
@@ -342,11 +342,7 @@ def test_the_player_offers_the_recorded_qos_so_the_map_stays_latched_for_late_jo
                 clouds.close()
             assert player.play(lambda t: executor.spin_once(timeout_sec=t)) > 0
             # a subscriber that joins after the whole bag was played still gets the last map, and only it
-            late: list[ElevationGrid] = []
-            late_node = Node("late", context=context)
-            executor.add_node(late_node)
-            late_node.create_subscription(ElevationGrid, bag_topics.ELEVATION, late.append,
-                                          topics.qos_for_topic(bag_topics.ELEVATION, role="subscriber"))
+            late = late_subscriber(context, executor, ElevationGrid, bag_topics.ELEVATION)
             assert spin_until(executor, lambda: late, timeout_s=10), "the played map is not latched"
             spin_until(executor, lambda: len(late) > 1, timeout_s=0.3)
             assert len(late) == 1

@@ -29,6 +29,7 @@ from terrain_mapping.run.metrics import compute_metrics
 
 from .. import bag_topics
 from ..helpers import REPO, SMALL, run_lockstep_graph, small_scenario_fixtures, without_runtime
+from ..robustness.cli_process import read_whole_bag
 
 CLI = Path(sys.executable).with_name("terrain-mapping")
 
@@ -245,17 +246,8 @@ def test_sigint_in_the_middle_of_a_run_leaves_a_closed_readable_bag(tmp_path):
     bag = out / "bag"
     assert (bag / "metadata.yaml").is_file()
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    reader = open_bag(bag)
-    try:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-        assert set(counts) == set(bag_topics.TOPIC_TYPES)
-        read = dict.fromkeys(counts, 0)
-        for conn, _t, raw in reader.messages():
-            reader.deserialize(raw, conn.msgtype)
-            read[conn.topic] += 1
-    finally:
-        reader.close()
-    assert read == counts
+    counts = read_whole_bag(bag)
+    assert set(counts) == set(bag_topics.TOPIC_TYPES)
     assert meta["message_count"] == sum(counts.values())
     with open(next(bag.glob("*.mcap")), "rb") as f:  # the MCAP file itself was finished (summary)
         mcap_reader = make_reader(f, decoder_factories=[DecoderFactory()])

@@ -27,7 +27,7 @@ from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
-from ..ros_helpers import ros_session, spin_for, spin_until
+from ..ros_helpers import late_subscriber, ros_session, spin_for, spin_until
 
 scenario, terrain = small_scenario_fixtures()
 
@@ -274,10 +274,7 @@ def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(wo
         expected_region = mapper.region()
         expected_elev = mapper.mapper.map.elevation.copy()
 
-        late: list[ElevationGrid] = []
-        late_node = Node("late", context=context)
-        executor.add_node(late_node)
-        late_node.create_subscription(ElevationGrid, topics.ELEVATION, late.append, latched)
+        late = late_subscriber(context, executor, ElevationGrid, topics.ELEVATION, latched)
         assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no map"
 
     msg = late[-1]
@@ -305,11 +302,7 @@ def test_a_grid_map_of_the_same_region_goes_out_with_each_elevation_grid_and_sta
             probe.scan_pub.publish(scan_msg(world, k))
         assert spin_until(executor, lambda: len(probe.elevation) == len(grid_maps) == 2, timeout_s=20)
         rs, cs = mapper.region()
-        late: list[GridMap] = []
-        late_node = Node("late", context=context)
-        executor.add_node(late_node)
-        late_node.create_subscription(GridMap, topics.GRID_MAP, late.append,
-                                      topics.qos_for_topic(topics.GRID_MAP, role="subscriber"))
+        late = late_subscriber(context, executor, GridMap, topics.GRID_MAP)
         assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no grid map"
         spin_for(executor, 0.3)
     assert [g.header.stamp for g in grid_maps] == [m.header.stamp for _t, m in probe.elevation]

@@ -29,7 +29,7 @@ from terrain_mapping.run.closed_loop import build_world
 from terrain_mapping.run.scenario import load_scenario
 
 from ..helpers import REPO, SMALL
-from ..ros_helpers import ros_session, spin_for, spin_until
+from ..ros_helpers import late_subscriber, ros_session, spin_for, spin_until
 
 
 @pytest.fixture(scope="module")
@@ -265,11 +265,7 @@ def test_the_radar_latches_the_static_frames_once_and_places_the_aircraft_with_e
         probe.command(1, 2.0)
         assert spin_until(executor, lambda: len(probe.scans) == len(moves) == len(fixes) == 2)
         # a viewer that joins late still gets the static frames, once: /tf_static is latched
-        statics: list[TFMessage] = []
-        late = Node("late", context=context)
-        executor.add_node(late)
-        late.create_subscription(TFMessage, topics.TF_STATIC, statics.append,
-                                 topics.qos_for_topic(topics.TF_STATIC, role="subscriber"))
+        statics = late_subscriber(context, executor, TFMessage, topics.TF_STATIC)
         assert spin_until(executor, lambda: statics, timeout_s=10)
         spin_for(executor, 0.3)
 
