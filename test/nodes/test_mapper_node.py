@@ -12,58 +12,24 @@ import time
 import numpy as np
 import pytest
 from grid_map_msgs.msg import GridMap
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from terrain_mapping_msgs.msg import ElevationGrid, GridUpdate, MapperStats, RadarScan
+from terrain_mapping_msgs.msg import ElevationGrid, RadarScan
 from terrain_mapping_msgs.srv import SaveMap
 
 from terrain_mapping.domain.errors import ConfigError, ScenarioError, TerrainMappingError
 from terrain_mapping.domain.map_io import read_layers_geotiff
-from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
+from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import array_to_pointcloud2, elevation_grid_to_layers, radar_scan_msg
 from terrain_mapping.ros.grid_map_conversions import grid_map_to_layers
 from terrain_mapping.run.closed_loop import build_world
 
 from ..helpers import small_scenario_fixtures
+from ..robustness.probes import probed_mapper
 from ..ros_helpers import late_subscriber, ros_session, spin_for, spin_until
 
 scenario, terrain = small_scenario_fixtures()
-
-
-class Probe:
-    """Publishes RadarScans; collects stats, updates and elevation grids."""
-
-    def __init__(self, context, executor) -> None:
-        self.node = Node("probe", context=context)
-        executor.add_node(self.node)
-        self.stats: list[MapperStats] = []
-        self.updates: list[GridUpdate] = []
-        self.elevation: list[tuple[float, ElevationGrid]] = []
-        self.scan_pub = self.node.create_publisher(
-            RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN)
-        )
-        sub = {"role": "subscriber"}
-        self.node.create_subscription(
-            MapperStats, topics.MAPPER_STATS, self.stats.append,
-            topics.qos_for_topic(topics.MAPPER_STATS, **sub),
-        )
-        self.node.create_subscription(
-            GridUpdate,
-            topics.GRID_UPDATES,
-            self.updates.append,
-            topics.qos_for_topic(topics.GRID_UPDATES, **sub),
-        )
-        self.node.create_subscription(
-            ElevationGrid,
-            topics.ELEVATION,
-            lambda m: self.elevation.append((time.monotonic(), m)),
-            topics.qos_for_topic(topics.ELEVATION, **sub),
-        )
-
-    def wait_matched(self, executor) -> None:
-        assert spin_until(executor, lambda: self.scan_pub.get_subscription_count() > 0)
 
 
 def scan_msg(world, scan_id: int, points=None, frame: str = "map") -> RadarScan:
@@ -77,23 +43,12 @@ def scan_msg(world, scan_id: int, points=None, frame: str = "map") -> RadarScan:
     return msg
 
 
-def start_mapper(context, executor, world, **node_config) -> TerrainMapperNode:
-    node = TerrainMapperNode(
-        mapper=world.mapper, grid=world.grid, context=context, node_config=MapNodeConfig(**node_config)
-    )
-    executor.add_node(node)
-    return node
-
-
 def test_mapper_node_publishes_what_the_core_computes_for_a_scan(scenario, terrain, world):
     reference = build_world(scenario, terrain=terrain).mapper
     msg = scan_msg(world, 0)
     points = world.radar.scan(0, 1.0).points
     expected = reference.process_scan(0, points)
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world) as (mapper, probe, executor):
         probe.scan_pub.publish(msg)
         assert spin_until(executor, lambda: probe.stats and probe.updates, timeout_s=20)
 
@@ -156,10 +111,7 @@ def test_mapper_node_survives_bad_scans_and_the_map_never_holds_nan(world, terra
         scan_msg(world, 6, empty),
         scan_msg(world, 7),
     ]
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world) as (mapper, probe, executor):
         for msg in msgs:
             probe.scan_pub.publish(msg)
         assert spin_until(executor, lambda: len(probe.stats) >= 4 and len(probe.updates) >= 4, timeout_s=30)
@@ -193,10 +145,7 @@ def test_mapper_node_handles_a_million_point_scan_with_a_bounded_window(world):
     for f in ("x", "y", "z"):
         big[f] += rng.normal(0.0, 2.0, big.size).astype(np.float32)
     msg = scan_msg(world, 0, big)
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world) as (mapper, probe, executor):
         probe.scan_pub.publish(msg)
         assert spin_until(executor, lambda: probe.stats and probe.updates, timeout_s=60)
         probe.scan_pub.publish(scan_msg(world, 1))  # and the node goes on
@@ -212,10 +161,7 @@ def test_mapper_node_handles_a_million_point_scan_with_a_bounded_window(world):
 
 
 def test_save_map_writes_every_layer_to_a_geotiff_and_refuses_other_paths(world, tmp_path):
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world) as (mapper, probe, executor):
         probe.scan_pub.publish(scan_msg(world, 0))
         assert spin_until(executor, lambda: probe.stats, timeout_s=20)
         client = probe.node.create_client(SaveMap, "/terrain_mapper/save_map")
@@ -250,10 +196,7 @@ def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(wo
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world, elevation_period_s=0.5)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world, elevation_period_s=0.5) as (mapper, probe, executor):
         probe.scan_pub.publish(scan_msg(world, 0))
         assert spin_until(executor, lambda: probe.stats and probe.elevation, timeout_s=20)
         assert probe.stats[0].cells_updated > 0
@@ -274,7 +217,7 @@ def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(wo
         expected_region = mapper.region()
         expected_elev = mapper.mapper.map.elevation.copy()
 
-        late = late_subscriber(context, executor, ElevationGrid, topics.ELEVATION, latched)
+        late = late_subscriber(probe.node.context, executor, ElevationGrid, topics.ELEVATION, latched)
         assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no map"
 
     msg = late[-1]
@@ -291,18 +234,15 @@ def test_elevation_is_latched_for_late_subscribers_and_is_a_region_of_the_map(wo
 
 
 def test_a_grid_map_of_the_same_region_goes_out_with_each_elevation_grid_and_stays_latched(world):
-    with ros_session() as (context, executor):
-        mapper = start_mapper(context, executor, world, elevation_period_s=0.5)
-        probe = Probe(context, executor)
+    with probed_mapper(world, elevation_period_s=0.5) as (mapper, probe, executor):
         grid_maps: list[GridMap] = []
         probe.node.create_subscription(GridMap, topics.GRID_MAP, grid_maps.append,
                                        topics.qos_for_topic(topics.GRID_MAP, role="subscriber"))
-        probe.wait_matched(executor)
         for k in range(3):  # scans 0 and 2 are 0.5 s apart: two maps
             probe.scan_pub.publish(scan_msg(world, k))
         assert spin_until(executor, lambda: len(probe.elevation) == len(grid_maps) == 2, timeout_s=20)
         rs, cs = mapper.region()
-        late = late_subscriber(context, executor, GridMap, topics.GRID_MAP)
+        late = late_subscriber(probe.node.context, executor, GridMap, topics.GRID_MAP)
         assert spin_until(executor, lambda: late, timeout_s=10), "a late subscriber got no grid map"
         spin_for(executor, 0.3)
     assert [g.header.stamp for g in grid_maps] == [m.header.stamp for _t, m in probe.elevation]
@@ -320,10 +260,7 @@ def test_a_grid_map_of_the_same_region_goes_out_with_each_elevation_grid_and_sta
 def test_the_elevation_rate_is_per_second_of_sim_time_however_fast_the_scans_come(world):
     """12 scans, 3 s of sim time, fed as fast as the mapper takes them: one map per sim second."""
     scans = 12
-    with ros_session() as (context, executor):
-        start_mapper(context, executor, world, elevation_period_s=1.0)
-        probe = Probe(context, executor)
-        probe.wait_matched(executor)
+    with probed_mapper(world, elevation_period_s=1.0) as (_mapper, probe, executor):
         t0 = time.monotonic()
         for k in range(scans):
             probe.scan_pub.publish(scan_msg(world, k))

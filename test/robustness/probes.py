@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from terrain_mapping_msgs.msg import AzimuthCommand, GridUpdate, MapperStats, RadarScan
+from terrain_mapping_msgs.msg import AzimuthCommand, ElevationGrid, GridUpdate, MapperStats, RadarScan
 
-from terrain_mapping.nodes.terrain_mapper import TerrainMapperNode
+from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import node_statuses_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import NodeStatus
@@ -19,7 +20,8 @@ from ..ros_helpers import ros_session, spin_until
 
 
 class Probe:
-    """Publishes scans, stats and commands; collects everything the nodes publish, diagnostics included."""
+    """Publishes scans, stats and commands; collects everything the nodes publish, diagnostics included
+    (``elevation``: each ElevationGrid with the monotonic time it came)."""
 
     def __init__(self, context, executor) -> None:
         self.node = Node("robustness_probe", context=context)
@@ -29,6 +31,7 @@ class Probe:
         self.commands: list[AzimuthCommand] = []
         self.scans: list[RadarScan] = []
         self.diagnostics: list[DiagnosticArray] = []
+        self.elevation: list[tuple[float, ElevationGrid]] = []
         pub = self.node.create_publisher
         self.scan_pub = pub(RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN))
         self.stats_pub = pub(MapperStats, topics.MAPPER_STATS, topics.qos_for_topic(topics.MAPPER_STATS))
@@ -36,15 +39,15 @@ class Probe:
             AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
         )
         for msg_type, topic, sink in (
-            (MapperStats, topics.MAPPER_STATS, self.stats),
-            (GridUpdate, topics.GRID_UPDATES, self.updates),
-            (AzimuthCommand, topics.AZIMUTH_COMMAND, self.commands),
-            (RadarScan, topics.RADAR_SCAN, self.scans),
-            (DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics),
+            (MapperStats, topics.MAPPER_STATS, self.stats.append),
+            (GridUpdate, topics.GRID_UPDATES, self.updates.append),
+            (AzimuthCommand, topics.AZIMUTH_COMMAND, self.commands.append),
+            (RadarScan, topics.RADAR_SCAN, self.scans.append),
+            (DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append),
+            (ElevationGrid, topics.ELEVATION, lambda m: self.elevation.append((time.monotonic(), m))),
         ):
-            self.node.create_subscription(
-                msg_type, topic, sink.append, topics.qos_for_topic(topic, role="subscriber")
-            )
+            self.node.create_subscription(msg_type, topic, sink,
+                                          topics.qos_for_topic(topic, role="subscriber"))
 
     def statuses(self, node_name: str) -> list[NodeStatus]:
         """Every status ``node_name`` published so far, in order."""
@@ -59,11 +62,12 @@ class Probe:
 
 
 @contextmanager
-def probed_mapper(world) -> Iterator[tuple[TerrainMapperNode, Probe, object]]:
-    """``(mapper, probe, executor)`` in a fresh ROS session: a mapper node on ``world`` and a probe whose
-    scan publisher it reads (matched already)."""
+def probed_mapper(world, **node_config: object) -> Iterator[tuple[TerrainMapperNode, Probe, object]]:
+    """``(mapper, probe, executor)`` in a fresh ROS session: a mapper node on ``world`` (``map.*`` from
+    ``node_config``) and a probe whose scan publisher it reads (matched already)."""
     with ros_session() as (context, executor):
-        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context)
+        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context,
+                                   node_config=MapNodeConfig(**node_config))
         executor.add_node(mapper)
         probe = Probe(context, executor)
         probe.wait_for(executor, "scan_pub")
