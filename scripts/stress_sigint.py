@@ -50,18 +50,22 @@ def one_run(exe: str, *, domain: int, limit_s: float, log_path: Path, rng: rando
             raise RuntimeError(f"{exe} ended before it was signalled (exit {proc.returncode}): {log_path}")
         time.sleep(rng.uniform(0.0, max_delay_s))
         t0 = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=limit_s)
-        except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGABRT)
-            try:
-                proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
+        if not _ends_on(proc, signal.SIGINT, limit_s):
+            if not _ends_on(proc, signal.SIGABRT, 5.0):  # hung: its stacks go to the log, then it is killed
                 proc.kill()
                 proc.wait()
             return None
     return time.monotonic() - t0
+
+
+def _ends_on(proc: subprocess.Popen, sig: signal.Signals, timeout_s: float) -> bool:
+    """Send ``sig`` to ``proc``; whether it exits within ``timeout_s``."""
+    proc.send_signal(sig)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
 
 
 def main() -> int:

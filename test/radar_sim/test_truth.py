@@ -54,27 +54,16 @@ def test_truth_without_changes_equals_the_preloaded_map_at_every_post(jacksboro)
 
 
 def test_a_mound_is_a_raised_cosine_of_its_radius_and_a_pit_is_its_negative():
-    frame = MapFrame(36.0, -84.0)
-    flat = np.zeros((201, 201))
-    mound = TruthSurface.from_array(
-        flat,
-        x0=-1000.0,
-        y0=-1000.0,
-        spacing_m=10.0,
-        frame=frame,
-        changes=[Mound(lat=36.0, lon=-84.0, radius_m=200.0, height_m=25.0)],
-    )
+    def flat_with_mound(height_m: float) -> TruthSurface:
+        mound = Mound(lat=36.0, lon=-84.0, radius_m=200.0, height_m=height_m)
+        return TruthSurface.from_array(np.zeros((201, 201)), x0=-1000.0, y0=-1000.0, spacing_m=10.0,
+                                       frame=MapFrame(36.0, -84.0), changes=[mound])
+
+    mound = flat_with_mound(25.0)
     assert mound.height(0.0, 0.0) == pytest.approx(25.0)
     assert mound.height(100.0, 0.0) == pytest.approx(12.5)  # (1 + cos(π/2)) / 2
     assert mound.height(0.0, -201.0) == pytest.approx(0.0)
-    pit = TruthSurface.from_array(
-        flat,
-        x0=-1000.0,
-        y0=-1000.0,
-        spacing_m=10.0,
-        frame=frame,
-        changes=[Mound(lat=36.0, lon=-84.0, radius_m=200.0, height_m=-8.0)],
-    )
+    pit = flat_with_mound(-8.0)
     r = 57.0
     assert pit.height(r * 0.6, r * 0.8) == pytest.approx(-8.0 * 0.5 * (1 + math.cos(math.pi * r / 200.0)))
 

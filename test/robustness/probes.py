@@ -11,6 +11,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from terrain_mapping_msgs.msg import AzimuthCommand, ElevationGrid, GridUpdate, MapperStats, RadarScan
 
+from scan_controller.node import ScanControllerNode
+from scan_controller.policy import ControllerConfig
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import node_statuses_from_msg, radar_scan_msg
@@ -72,6 +74,19 @@ def probed_mapper(world, **node_config: object) -> Iterator[tuple[TerrainMapperN
         probe = Probe(context, executor)
         probe.wait_for(executor, "scan_pub")
         yield mapper, probe, executor
+
+
+@contextmanager
+def probed_controller(config: ControllerConfig | None = None
+                      ) -> Iterator[tuple[ScanControllerNode, Probe, object]]:
+    """``(controller, probe, executor)`` in a fresh ROS session: a scan_controller node (``config`` its
+    parameters' defaults) and a probe whose stats publisher it reads (matched already)."""
+    with ros_session() as (context, executor):
+        controller = ScanControllerNode(config=config, context=context)
+        executor.add_node(controller)
+        probe = Probe(context, executor)
+        probe.wait_for(executor, "stats_pub")
+        yield controller, probe, executor
 
 
 def scan_msg(world, scan_id: int, *, limit_deg: float = 1.0) -> RadarScan:

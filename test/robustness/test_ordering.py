@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-from scan_controller.node import ScanControllerNode
 from scan_controller.policy import ControllerInput, make_policy
 from terrain_mapping.ros.diagnostics import (
     MAX_SCAN_GAP,
@@ -16,8 +15,8 @@ from terrain_mapping.ros.diagnostics import (
 )
 
 from ..helpers import small_scenario_fixtures
-from ..ros_helpers import ros_session, spin_for, spin_until
-from .probes import Probe, probed_mapper, scan_msg, stats_msg
+from ..ros_helpers import spin_for, spin_until
+from .probes import probed_controller, probed_mapper, scan_msg, stats_msg
 
 scenario, terrain = small_scenario_fixtures()
 
@@ -141,11 +140,7 @@ def test_the_controller_answers_a_stats_id_from_the_future_with_a_hold_and_goes_
     reference = decisions(make_policy(), inputs)
     sent = [stats_msg(i.scan_id, i.gamma_max_mean, i.cells_updated) for i in inputs]
     sent.insert(20, stats_msg(10**6))
-    with ros_session() as (context, executor):
-        controller = ScanControllerNode(context=context)
-        executor.add_node(controller)
-        probe = Probe(context, executor)
-        probe.wait_for(executor, "stats_pub")
+    with probed_controller() as (controller, probe, executor):
         for msg in sent:
             probe.stats_pub.publish(msg)
         assert spin_until(executor, lambda: len(probe.commands) == len(sent), timeout_s=20)

@@ -3,36 +3,19 @@
 from __future__ import annotations
 
 import pytest
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from terrain_mapping_msgs.msg import AzimuthCommand, MapperStats
+from terrain_mapping_msgs.msg import MapperStats
 
 from scan_controller.node import ScanControllerNode
 from scan_controller.policy import ControllerConfig, make_policy
 from scan_controller.stats_input import controller_input
 from terrain_mapping.domain.errors import ConfigError
-from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import scan_stats_from_msg
 
+from ..robustness.probes import probed_controller
 from ..ros_helpers import ros_session, spin_for, spin_until
 
 RULES = {"increase", "decrease", "reset", "hold"}
-
-
-class Probe:
-    def __init__(self, context, executor) -> None:
-        self.node = Node("probe", context=context)
-        executor.add_node(self.node)
-        self.commands: list[AzimuthCommand] = []
-        self.stats_pub = self.node.create_publisher(
-            MapperStats, topics.MAPPER_STATS, topics.qos_for_topic(topics.MAPPER_STATS)
-        )
-        self.node.create_subscription(
-            AzimuthCommand,
-            topics.AZIMUTH_COMMAND,
-            self.commands.append,
-            topics.qos_for_topic(topics.AZIMUTH_COMMAND, role="subscriber"),
-        )
 
 
 def stats(scan_id: int, gamma: float = 0.95, cells: int = 50, method: str = "gmm") -> MapperStats:
@@ -58,11 +41,7 @@ def stats(scan_id: int, gamma: float = 0.95, cells: int = 50, method: str = "gmm
 
 
 def test_one_stats_message_gives_one_command_for_the_next_scan():
-    with ros_session() as (context, executor):
-        controller = ScanControllerNode(context=context)
-        executor.add_node(controller)
-        probe = Probe(context, executor)
-        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+    with probed_controller() as (controller, probe, executor):
         sent = stats(7)
         probe.stats_pub.publish(sent)
         assert spin_until(executor, lambda: probe.commands)
@@ -86,10 +65,7 @@ def test_commands_follow_the_core_policy_over_a_run_of_scans():
         reference.step(controller_input(scan_stats_from_msg(m)))
         for m in sent
     ]
-    with ros_session() as (context, executor):
-        executor.add_node(ScanControllerNode(config=config, context=context))
-        probe = Probe(context, executor)
-        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+    with probed_controller(config) as (_controller, probe, executor):
         for m in sent:
             probe.stats_pub.publish(m)
         assert spin_until(executor, lambda: len(probe.commands) == len(sent))
@@ -102,11 +78,7 @@ def test_commands_follow_the_core_policy_over_a_run_of_scans():
 
 
 def test_malformed_stats_are_answered_with_a_hold_so_lockstep_goes_on():
-    with ros_session() as (context, executor):
-        controller = ScanControllerNode(context=context)
-        executor.add_node(controller)
-        probe = Probe(context, executor)
-        assert spin_until(executor, lambda: probe.stats_pub.get_subscription_count() > 0)
+    with probed_controller() as (_controller, probe, executor):
         probe.stats_pub.publish(stats(0, gamma=1.5))  # a responsibility above 1
         probe.stats_pub.publish(stats(1))
         assert spin_until(executor, lambda: len(probe.commands) >= 2)
