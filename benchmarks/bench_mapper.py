@@ -29,6 +29,7 @@ from terrain_mapping.core import gmm, gmm_kernels, nested  # noqa: E402
 from terrain_mapping.core import mapper as mapper_module  # noqa: E402
 from terrain_mapping.core.gmm import _Points, fit_gmm, fit_gmm_bic  # noqa: E402
 from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
+from terrain_mapping.core.scan_stats import ScanStats  # noqa: E402
 from terrain_mapping.domain.radar_scan import POINT_FIELDS  # noqa: E402
 
 CELL = 30.0
@@ -83,26 +84,29 @@ def mapper_times(window_points: int, scans: int, schedule: str, seed: int = 0, r
     the default from 1,000 window points), ``sweep`` (all K cold in the same scan every 12 scans: the
     default for smaller windows) or ``cold`` (every scan cold, no warm starts).
     """
+    cfg = MapperConfig(warm_start=schedule != "cold", max_window_points=max(20000, window_points),
+                       cold_start_stagger_points=0 if schedule == "staggered" else 10**9, update_rule=rule)
+    stats = full_window_stats(cfg, window_points, scans, seed=seed)
+    w = stats[-1].points_window
+    t = np.array([s.processing_ms for s in stats])
+    print(f"  window ~{w:6d} pts  {schedule:9}  {rule:7}  p50 {np.percentile(t, 50):7.2f} ms  "
+          f"p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms  (K last {stats[-1].k_final})")
+    return t, np.array([s.bic_global for s in stats])
+
+
+def full_window_stats(cfg: MapperConfig, window_points: int, scans: int, *, seed: int = 0) -> list[ScanStats]:
+    """The stats of ``scans`` scans of a mapper of ``cfg`` on the surface of ``seed``, once its window is
+    full: radar scans sized so the window holds about ``window_points`` points."""
     surf = Surface(seed)
     r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
     pre = surf(((c + 0.5) * CELL).ravel(), (WIDTH / 2 - (r + 0.5) * CELL).ravel()).reshape(SHAPE)
-    cfg = MapperConfig(warm_start=schedule != "cold", max_window_points=max(20000, window_points),
-                       cold_start_stagger_points=0 if schedule == "staggered" else 10**9, update_rule=rule)
-    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg,
-                           fractional_lookup=fractional_lookup if rule == "fuse" else None)
+    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg,  # also loads the numba kernels
+                           fractional_lookup=fractional_lookup if cfg.update_rule == "fuse" else None)
     rng = np.random.default_rng(seed)
     per_scan = round(window_points / cfg.window_scans / (14.0 / 17.0))  # ~14/17 pass the σ_v filter
-    times, bics = [], []
-    for k in range(scans + cfg.window_scans):
-        res = mapper.process_scan(k, radar_scan(surf, k, per_scan, rng))
-        if k >= cfg.window_scans:
-            times.append(res.stats.processing_ms)
-            bics.append(res.stats.bic_global)
-    w = res.stats.points_window
-    t = np.array(times)
-    print(f"  window ~{w:6d} pts  {schedule:9}  {rule:7}  p50 {np.percentile(t, 50):7.2f} ms  "
-          f"p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms  (K last {res.stats.k_final})")
-    return t, np.array(bics)
+    stats = [mapper.process_scan(k, radar_scan(surf, k, per_scan, rng)).stats
+             for k in range(scans + cfg.window_scans)]
+    return stats[cfg.window_scans:]
 
 
 def schedules(window_points: int, scans: int) -> None:
@@ -185,12 +189,17 @@ def sweep_vs_sklearn(n: int, seeds: range, repeats: int, split_init: bool, squar
           f"worst {max(dbic):+.3f} %")
 
 
+def add_plain_em_option(ap: argparse.ArgumentParser) -> None:
+    """``--plain-em``: the float32 EM iterations without SQUAREM (``squarem=False``), to compare."""
+    ap.add_argument("--plain-em", action="store_true",
+                    help="plain float32 EM iterations instead of SQUAREM's (squarem=False)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--scans", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--plain-em", action="store_true",
-                    help="plain float32 EM iterations instead of SQUAREM's (squarem=False)")
+    add_plain_em_option(ap)
     args = ap.parse_args()
     if args.plain_em:
         plain_em_in_the_mapper()

@@ -27,29 +27,18 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_mapper import CELL, SHAPE, WIDTH, Surface, lookup, radar_scan  # noqa: E402
+from bench_mapper import full_window_stats  # noqa: E402
 
-from terrain_mapping.core.mapper import MapperConfig, TerrainMapper  # noqa: E402
+from terrain_mapping.core.mapper import MapperConfig  # noqa: E402
 
 SIZES = (1000, 2000, 5000, 10000, 20000, 30000, 50000)
 
 
 def per_scan_ms(window_points: int, scans: int, seed: int = 0) -> tuple[int, np.ndarray]:
     """(mean window size, per-scan ms of ``scans`` scans once the window is full)."""
-    surf = Surface(seed)
-    r, c = np.mgrid[0:SHAPE[0], 0:SHAPE[1]]
-    pre = surf(((c + 0.5) * CELL).ravel(), (WIDTH / 2 - (r + 0.5) * CELL).ravel()).reshape(SHAPE)
-    cfg = MapperConfig(max_window_points=max(20000, window_points))
-    mapper = TerrainMapper(pre.astype(np.float32), lookup, cfg)  # also loads the numba kernels
-    rng = np.random.default_rng(seed)
-    per_scan = round(window_points / cfg.window_scans / (14.0 / 17.0))  # ~14/17 pass the σ_v filter
-    times, sizes = [], []
-    for k in range(scans + cfg.window_scans):
-        res = mapper.process_scan(k, radar_scan(surf, k, per_scan, rng))
-        if k >= cfg.window_scans:
-            times.append(res.stats.processing_ms)
-            sizes.append(res.stats.points_window)
-    return round(float(np.mean(sizes))), np.array(times)
+    stats = full_window_stats(MapperConfig(max_window_points=max(20000, window_points)), window_points, scans,
+                              seed=seed)
+    return round(float(np.mean([s.points_window for s in stats]))), np.array([s.processing_ms for s in stats])
 
 
 def plot(path: Path, rows: list[tuple[int, np.ndarray]], fit: tuple[float, float, float]) -> None:

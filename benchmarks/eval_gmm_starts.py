@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 
 _HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(_HERE), str(_HERE.parent / "test" / "core")]
-from bench_mapper import Surface, radar_scan  # noqa: E402
+from bench_mapper import Surface, add_plain_em_option, radar_scan  # noqa: E402
 from test_gmm import blobs, terrain, two_level  # noqa: E402
 
 from terrain_mapping.core import gmm, gmm_kernels  # noqa: E402
@@ -297,8 +297,7 @@ def main() -> None:
     ap.add_argument("--lead-check", action="store_true", help="only the early-lead analysis")
     ap.add_argument("--precision", action="store_true",
                     help="only float32 vs float64 EM iterations of the default sweep")
-    ap.add_argument("--plain-em", action="store_true",
-                    help="plain float32 EM iterations instead of SQUAREM's (squarem=False)")
+    add_plain_em_option(ap)
     args = ap.parse_args()
     use_squarem(not args.plain_em)
     if args.lead_check:
