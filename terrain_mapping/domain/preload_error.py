@@ -37,21 +37,14 @@ _STREAM = 0x7072656C6F6164
 
 @dataclass(frozen=True)
 class PreloadError:
-    """A scenario's ``terrain.preload_error``: see :func:`correlated_error_field` for the meaning.
+    """A scenario's ``terrain.preload_error``: see :func:`correlated_error_field` for the meaning."""
 
-    Attributes
-    ----------
-    sigma_m : float
-        Marginal standard deviation of the error at each post, metres (> 0; 0 is "off" and is represented
-        by no PreloadError at all).
-    correlation_m : float
-        Correlation length L, metres: corr(d) = exp(-d² / (2 L²)).
-    seed : int
-        Seed of the field (>= 0).
-    """
-
+    #: Marginal standard deviation of the error at each post, metres (> 0; 0 is "off" and is represented
+    #: by no PreloadError at all).
     sigma_m: float
+    #: Correlation length L, metres: corr(d) = exp(-d² / (2 L²)).
     correlation_m: float
+    #: Seed of the field (>= 0).
     seed: int = 0
 
     def field(self, grid: PostGrid) -> NDArray[np.float32]:

@@ -53,24 +53,16 @@ _M_PER_DEG_LAT = 111_132.0
 
 @dataclass(frozen=True)
 class ChangeOutline:
-    """One injected terrain change as drawn on a map.
+    """One injected terrain change as drawn on a map."""
 
-    Attributes
-    ----------
-    kind : {"mound", "pit", "block"}
-        ``pit`` is a mound of negative height.
-    label : str
-        Short legend text, e.g. ``"mound +25 m"``.
-    center : (float, float)
-        Centre (lat, lon), degrees.
-    polygon : ndarray, shape (n, 2)
-        Closed outline (first vertex repeated last) as (lat, lon), degrees: the circle where a mound's
-        bump reaches zero, or a block's four walls.
-    """
-
+    #: ``"mound"``, ``"pit"`` (a mound of negative height) or ``"block"``.
     kind: str
+    #: Short legend text, e.g. ``"mound +25 m"``.
     label: str
+    #: Centre (lat, lon), degrees.
     center: tuple[float, float]
+    #: Closed outline, shape (n, 2) (first vertex repeated last), as (lat, lon), degrees: the circle where
+    #: a mound's bump reaches zero, or a block's four walls.
     polygon: NDArray[np.float64]
 
     @property

@@ -122,23 +122,15 @@ RESYNC_SCANS = 3
 
 @dataclass(frozen=True)
 class Admission:
-    """What :meth:`ScanSequence.admit` decided about one scan id.
+    """What :meth:`ScanSequence.admit` decided about one scan id."""
 
-    Attributes
-    ----------
-    accepted : bool
-        The id continues the sequence (or starts a new one): process the scan.
-    reason : str or None
-        Why it was refused (``scan_id_duplicate``, ``scan_id_backwards``, ``scan_id_jump``).
-    lost : int
-        Ids between the previous accepted one and this one that never arrived (a gap), count.
-    resynced : bool
-        The id starts a new sequence (it and the ids before it agreed with each other, not with the old one).
-    """
-
+    #: The id continues the sequence (or starts a new one): process the scan.
     accepted: bool
+    #: Why it was refused (``scan_id_duplicate``, ``scan_id_backwards``, ``scan_id_jump``).
     reason: str | None = None
+    #: Ids between the previous accepted one and this one that never arrived (a gap), count.
     lost: int = 0
+    #: The id starts a new sequence (it and the ids before it agreed with each other, not with the old one).
     resynced: bool = False
 
 

@@ -27,34 +27,24 @@ _WIDTH = 100
 
 @dataclass(frozen=True)
 class NodeInterface:
-    """A node executable's interface, as its ``--help`` states it.
+    """A node executable's interface, as its ``--help`` states it."""
 
-    Attributes
-    ----------
-    name : str
-        Node and executable name (``ros2 run terrain_mapping <name>``).
-    summary : str
-        What the node does, a few sentences for a user.
-    params : tuple of (str, type)
-        ``(prefix, config dataclass)`` per parameter group, e.g. ``("mapper.", MapperConfig)``.
-    subscribes, publishes : tuple of str
-        Topic names (constants of :mod:`terrain_mapping.ros.topics`).
-    services : tuple of (str, str)
-        ``(name, type)``; a name starting ``~/`` is private to the node.
-    path_params : tuple of str
-        Parameters that name a file: they take ``package://`` paths too
-        (:mod:`terrain_mapping.ros.package_paths`).
-    example : str
-        A typical command line, written after the executable's name.
-    """
-
+    #: Node and executable name (``ros2 run terrain_mapping <name>``).
     name: str
+    #: What the node does, a few sentences for a user.
     summary: str
+    #: ``(prefix, config dataclass)`` per parameter group, e.g. ``("mapper.", MapperConfig)``.
     params: tuple[tuple[str, type], ...]
+    #: Topic names the node subscribes (constants of :mod:`terrain_mapping.ros.topics`).
     subscribes: tuple[str, ...] = ()
+    #: Topic names it publishes.
     publishes: tuple[str, ...] = ()
+    #: ``(name, type)`` of its services; a name starting ``~/`` is private to the node.
     services: tuple[tuple[str, str], ...] = ()
+    #: Parameters that name a file: they take ``package://`` paths too
+    #: (:mod:`terrain_mapping.ros.package_paths`).
     path_params: tuple[str, ...] = ()
+    #: A typical command line, written after the executable's name.
     example: str = ""
 
     def specs(self) -> list[tuple[str, FieldSpec]]:
