@@ -23,16 +23,7 @@ from typing import Any
 
 from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
 
-from terrain_mapping.bag.mcap_records import (
-    _FOOTER_BYTES,
-    _MAGIC,
-    _OP_CHANNEL,
-    _OP_CHUNK,
-    _OP_CHUNK_INDEX,
-    _OP_DATA_END,
-    _OP_FOOTER,
-    _OP_MESSAGE,
-)
+from terrain_mapping.bag import mcap_records as records
 
 __all__ = ["BagCheck", "BagDamage", "check_bag"]
 
@@ -126,7 +117,7 @@ def _chunk_problem(buf: Any, index: tuple[int, ...], channels: dict[int, str]) -
     if offset + length > len(buf) or length < 9 + 40:
         return "its record lies outside the file", False
     op, rec_len = struct.unpack_from("<BQ", buf, offset)
-    if op != _OP_CHUNK or rec_len != length - 9:
+    if op != records.OP_CHUNK or rec_len != length - 9:
         return "the chunk record's header is damaged", False
     c_start, c_end, size, crc = struct.unpack_from("<QQQI", buf, offset + 9)
     if (c_start, c_end) != (start_ns, end_ns):
@@ -152,7 +143,7 @@ def _chunk_problem(buf: Any, index: tuple[int, ...], channels: dict[int, str]) -
         op, n = struct.unpack_from("<BQ", raw, pos)
         if pos + 9 + n > len(raw):
             return "a record inside it runs past its end", bool(crc)
-        if op == _OP_MESSAGE:
+        if op == records.OP_MESSAGE:
             if n < 22:
                 return "a message record inside it is too short", bool(crc)
             (cid,) = struct.unpack_from("<H", raw, pos + 9)
@@ -175,15 +166,15 @@ def _check_mcap(path: Path) -> BagCheck:
     """Check one MCAP file: header, footer, summary CRC, and every chunk listed in the summary."""
     notes: list[str] = []
     with open(path, "rb") as f:
-        if os.fstat(f.fileno()).st_size < len(_MAGIC) * 2 + _FOOTER_BYTES:
+        if os.fstat(f.fileno()).st_size < len(records.MAGIC) * 2 + records.FOOTER_BYTES:
             return BagCheck(path, (BagDamage(path, "the MCAP file is truncated"),))
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-            if buf[: len(_MAGIC)] != _MAGIC or buf[-len(_MAGIC) :] != _MAGIC:
+            if buf[: len(records.MAGIC)] != records.MAGIC or buf[-len(records.MAGIC) :] != records.MAGIC:
                 return BagCheck(path, (BagDamage(path, "the MCAP file is not closed (no end marker); "
                                                        "the recording was cut off"),))
-            footer = len(buf) - len(_MAGIC) - _FOOTER_BYTES
+            footer = len(buf) - len(records.MAGIC) - records.FOOTER_BYTES
             op, n, summary_start, _offsets_start, summary_crc = struct.unpack_from("<BQQQI", buf, footer)
-            if op != _OP_FOOTER or n != 20 or not 0 < summary_start <= footer:
+            if op != records.OP_FOOTER or n != 20 or not 0 < summary_start <= footer:
                 return BagCheck(path, (BagDamage(path, "the MCAP footer or its summary offset is damaged"),))
             if summary_crc and _crc_of(buf, summary_start, footer + 1 + 8 + 16) != summary_crc:
                 return BagCheck(path, (BagDamage(path, "the bag's index (MCAP summary) fails its CRC"),))
@@ -195,7 +186,8 @@ def _check_mcap(path: Path) -> BagCheck:
             data_end = summary_start - 13
             if result.ok and data_end > 0:
                 op, n, data_crc = struct.unpack_from("<BQI", buf, data_end)
-                if op == _OP_DATA_END and n == 4 and data_crc and _crc_of(buf, 0, data_end) != data_crc:
+                if (op == records.OP_DATA_END and n == 4 and data_crc
+                        and _crc_of(buf, 0, data_end) != data_crc):
                     note = "bytes between the messages (message indexes) fail the data CRC; messages intact"
                     log.warning("bag %s: %s", path, note)
                     result = dataclasses.replace(result, notes=(*result.notes, note))
@@ -213,10 +205,10 @@ def _check_chunks(path: Path, buf: Any, *, summary_start: int, footer: int, note
             body = pos + 9
             if body + n > footer:
                 raise _Damaged("a summary record runs past the footer")
-            if op == _OP_CHANNEL:
+            if op == records.OP_CHANNEL:
                 cid, _schema = _u("<HH", buf, body)
                 channels[cid], _ = _str_at(buf, body + 4)
-            elif op == _OP_CHUNK_INDEX:
+            elif op == records.OP_CHUNK_INDEX:
                 head = _u("<QQQQ", buf, body)
                 (map_len,) = _u("<I", buf, body + 32)
                 entries = [_u("<HQ", buf, body + 36 + 10 * i) for i in range(map_len // 10)]

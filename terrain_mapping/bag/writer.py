@@ -28,22 +28,22 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionMode
 
 from terrain_mapping.bag.mcap_records import (
-    _MAGIC,
-    _OP_CHANNEL,
-    _OP_CHUNK,
-    _OP_CHUNK_INDEX,
-    _OP_DATA_END,
-    _OP_FOOTER,
-    _OP_HEADER,
-    _OP_MESSAGE,
-    _OP_MESSAGE_INDEX,
-    _OP_METADATA,
-    _OP_METADATA_INDEX,
-    _OP_SCHEMA,
-    _OP_STATISTICS,
-    _OP_SUMMARY_OFFSET,
-    _record,
-    _string,
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+    record,
+    string,
 )
 from terrain_mapping.bag.metadata import ROS_DISTRO, _as_jazzy
 from terrain_mapping.domain.errors import BagError
@@ -120,7 +120,7 @@ class ChunkPerMessageStorage:
         self._closed = False
         try:
             self._spool_fd = os.open(self._spool_path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
-            self._append(_MAGIC + _record(_OP_HEADER, _string("ros2") + _string("terrain_mapping")))
+            self._append(MAGIC + record(OP_HEADER, string("ros2") + string("terrain_mapping")))
             self._keep_reserve()
         except BaseException:
             self.abort()
@@ -171,8 +171,8 @@ class ChunkPerMessageStorage:
         """Register the schema of ``connection.msgtype`` (written at once, outside any chunk)."""
         encoding = "ros2idl" if connection.msgdef.format == MessageDefinitionFormat.IDL else "ros2msg"
         schema_id = len(self._schemas) + 1
-        body = struct.pack("<H", schema_id) + _string(connection.msgtype) + _string(encoding)
-        rec = _record(_OP_SCHEMA, body + _string(connection.msgdef.data))
+        body = struct.pack("<H", schema_id) + string(connection.msgtype) + string(encoding)
+        rec = record(OP_SCHEMA, body + string(connection.msgdef.data))
         self._append(rec)
         self._schemas[connection.msgtype] = (schema_id, rec)
         self._keep_reserve()
@@ -181,9 +181,9 @@ class ChunkPerMessageStorage:
         """Register a channel (``connection.id``) for messages of one topic and type."""
         ext = connection.ext
         encoding = ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else "cdr"
-        meta = _string("offered_qos_profiles") + _string(offered_qos_profiles)
+        meta = string("offered_qos_profiles") + string(offered_qos_profiles)
         body = struct.pack("<HH", connection.id, self._schemas[connection.msgtype][0])
-        rec = _record(_OP_CHANNEL, body + _string(connection.topic) + _string(encoding)
+        rec = record(OP_CHANNEL, body + string(connection.topic) + string(encoding)
                       + struct.pack("<I", len(meta)) + meta)
         self._append(rec)
         self._channels.append(rec)
@@ -202,23 +202,23 @@ class ChunkPerMessageStorage:
         try:
             self._keep_reserve()  # first, so a disk too full for the summary refuses the message
             seq = self._counts[cid] + 1
-            message = _record(_OP_MESSAGE, struct.pack("<HIQQ", cid, seq & 0xFFFFFFFF, timestamp, timestamp)
+            message = record(OP_MESSAGE, struct.pack("<HIQQ", cid, seq & 0xFFFFFFFF, timestamp, timestamp)
                               + bytes(data))
-            chunk = _record(
-                _OP_CHUNK,
+            chunk = record(
+                OP_CHUNK,
                 struct.pack("<QQQI", timestamp, timestamp, len(message), crc32(message))
-                + _string("")
+                + string("")
                 + struct.pack("<Q", len(message))
                 + message,
             )
-            index = _record(_OP_MESSAGE_INDEX, struct.pack("<HIQQ", cid, 16, timestamp, 0))
+            index = record(OP_MESSAGE_INDEX, struct.pack("<HIQQ", cid, 16, timestamp, 0))
             chunk_start = self._pos
-            chunk_index = _record(
-                _OP_CHUNK_INDEX,
+            chunk_index = record(
+                OP_CHUNK_INDEX,
                 struct.pack("<QQQQ", timestamp, timestamp, chunk_start, len(chunk))
                 + struct.pack("<IHQ", 10, cid, chunk_start + len(chunk))
                 + struct.pack("<Q", len(index))
-                + _string("")
+                + string("")
                 + struct.pack("<QQ", len(message), len(message)),
             )
             assert self._spool_fd is not None  # open until close or abort
@@ -270,39 +270,39 @@ class ChunkPerMessageStorage:
         """The metadata record, the data end, the summary (its chunk indexes copied from the spool block by
         block, so closing takes no memory in proportion to the bag either) and the footer."""
         meta_start = self._pos
-        meta_map = _string("serialized_metadata") + _string(metadata)
-        self._append(_record(_OP_METADATA, _string("rosbag2") + struct.pack("<I", len(meta_map)) + meta_map))
+        meta_map = string("serialized_metadata") + string(metadata)
+        self._append(record(OP_METADATA, string("rosbag2") + struct.pack("<I", len(meta_map)) + meta_map))
         meta_len = self._pos - meta_start
-        self._append(_record(_OP_DATA_END, struct.pack("<I", self._data_crc)))
+        self._append(record(OP_DATA_END, struct.pack("<I", self._data_crc)))
         summary_start = self._pos
         start, end = (self._start_ns, self._end_ns) if self._chunks else (0, 0)
         counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in sorted(self._counts.items()))
-        stats = _record(
-            _OP_STATISTICS,
+        stats = record(
+            OP_STATISTICS,
             struct.pack("<QHIIIIQQ", sum(self._counts.values()), len(self._schemas), len(self._channels),
                         0, 1, self._chunks, start, end)
             + struct.pack("<I", len(counts)) + counts,
         )
         groups: list[tuple[int, int, Iterable[bytes]]] = [  # opcode, length, its bytes in parts
-            (_OP_SCHEMA, *_parts(rec for _, rec in self._schemas.values())),
-            (_OP_CHANNEL, *_parts(self._channels)),
-            (_OP_CHUNK_INDEX, self._spool_bytes, self._spooled_chunk_indexes()),
-            (_OP_METADATA_INDEX, *_parts([_record(_OP_METADATA_INDEX, struct.pack("<QQ", meta_start, meta_len)
-                                                  + _string("rosbag2"))])),
-            (_OP_STATISTICS, *_parts([stats])),
+            (OP_SCHEMA, *_parts(rec for _, rec in self._schemas.values())),
+            (OP_CHANNEL, *_parts(self._channels)),
+            (OP_CHUNK_INDEX, self._spool_bytes, self._spooled_chunk_indexes()),
+            (OP_METADATA_INDEX, *_parts([record(OP_METADATA_INDEX, struct.pack("<QQ", meta_start, meta_len)
+                                                  + string("rosbag2"))])),
+            (OP_STATISTICS, *_parts([stats])),
         ]
         summary_crc = 0
         offsets = bytearray()
         for op, length, parts in groups:
             if length:
-                offsets += _record(_OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, self._pos, length))
+                offsets += record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", op, self._pos, length))
                 for part in parts:
                     self._append(part)
                     summary_crc = crc32(part, summary_crc)
         summary_offset_start = self._pos
-        footer_head = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
+        footer_head = struct.pack("<BQQQ", OP_FOOTER, 20, summary_start, summary_offset_start)
         summary_crc = crc32(footer_head, crc32(bytes(offsets), summary_crc))
-        self._append(bytes(offsets) + footer_head + struct.pack("<I", summary_crc) + _MAGIC)
+        self._append(bytes(offsets) + footer_head + struct.pack("<I", summary_crc) + MAGIC)
         # A failed write may have left bytes after the last complete record: cut them off.
         os.ftruncate(self._fd, self._pos)
         os.close(self._fd)

@@ -26,7 +26,8 @@ instead of four; the stopping test keeps scikit-learn's meaning because the floa
 log-likelihood is within 1.4 % of ``tol`` of the float64 one), accelerated by SQUAREM
 (:func:`.gmm_kernels.em_f32_squarem`: an extrapolation along each pair of EM steps, kept only if it
 does not lower the log-likelihood; the stopping test is still applied to one plain EM step, and
-every E-step counts against ``max_iter``); the returned model is scored in
+every E-step counts against ``max_iter``; ``squarem=False`` runs plain :func:`.gmm_kernels.em_f32`, to
+compare); the returned model is scored in
 float64, so its ``bic`` is exact for its parameters. A fit whose float32 iteration loses a covariance's
 positive definiteness (degenerate points) is run again in float64. ``precision="float64"`` runs every
 iteration in float64. A sweep validates, centres and converts the points once for all its fits.
@@ -44,7 +45,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,7 +55,9 @@ from terrain_mapping.domain.errors import TerrainMappingError
 
 __all__ = [
     "EM_PRECISIONS",
-    "SQUAREM",
+    "MAX_ITER",
+    "REG_COVAR",
+    "TOL",
     "EmPrecision",
     "GmmError",
     "InsufficientPointsError",
@@ -78,10 +81,12 @@ _Start = tuple[FloatArray, FloatArray, FloatArray]  # (weights (K,), means (K, 3
 #: always float64. Scoring (BIC, responsibilities, γ_max) is float64 either way.
 EmPrecision = Literal["auto", "float64"]
 EM_PRECISIONS: tuple[str, ...] = get_args(EmPrecision)
-#: Whether the float32 iteration is accelerated by SQUAREM (:func:`.gmm_kernels.em_f32_squarem`);
-#: False runs plain :func:`.gmm_kernels.em_f32` (the benchmarks compare the two). The float64
-#: iteration (fewer than 500 points, a smaller ``tol``, ``precision="float64"``) is plain EM either way.
-SQUAREM = True
+#: The paper's EM settings (scikit-learn's defaults), the defaults of every fit: converged when the mean
+#: log-likelihood per point changes by less than ``TOL``, at most ``MAX_ITER`` iterations, ``REG_COVAR``
+#: (squared input units) added to every covariance diagonal.
+TOL = 1e-4
+MAX_ITER = 100
+REG_COVAR = 1e-6
 
 
 class GmmError(TerrainMappingError, ValueError):
@@ -160,10 +165,10 @@ class GaussianMixtureModel:
     converged : bool
         Whether EM met ``tol`` within ``max_iter`` iterations.
     n_iter : int
-        EM iterations run (E-steps; with :data:`SQUAREM` rejected extrapolations included).
+        EM iterations run (E-steps; with SQUAREM rejected extrapolations included).
     loglik_trace : ndarray, shape (<= n_iter,)
         Mean log-likelihood per point at the E-step of each iteration (non-decreasing up to rounding);
-        with :data:`SQUAREM`, of each accepted parameter set (as many as ``n_iter`` less the rejected
+        with SQUAREM, of each accepted parameter set (as many as ``n_iter`` less the rejected
         extrapolations).
     n_points : int
         Number of points the model was fitted on.
@@ -347,13 +352,14 @@ def fit_gmm(
     points: object,
     n_components: int,
     *,
-    tol: float = 1e-4,
-    max_iter: int = 100,
-    reg_covar: float = 1e-6,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
+    reg_covar: float = REG_COVAR,
     seed: int = 0,
     init: GaussianMixtureModel | None = None,
     kmeans_max_iter: int = 100,
     precision: EmPrecision = "auto",
+    squarem: bool = True,
 ) -> GaussianMixtureModel:
     """Fit one full-covariance GMM by EM.
 
@@ -373,6 +379,10 @@ def fit_gmm(
         Lloyd iterations of the initialisation at most.
     precision : {"auto", "float64"}
         Arithmetic of the EM iterations (:data:`EmPrecision`).
+    squarem : bool
+        Accelerate the float32 iteration by SQUAREM (:func:`.gmm_kernels.em_f32_squarem`); False runs
+        plain :func:`.gmm_kernels.em_f32`. The float64 iteration (fewer than 500 points, a smaller
+        ``tol``, ``precision="float64"``) is plain EM either way.
 
     Raises
     ------
@@ -382,12 +392,12 @@ def fit_gmm(
         If a covariance fails the Cholesky factorisation (raise ``reg_covar``).
     """
     return _fit(_Points(points), int(n_components), tol=tol, max_iter=max_iter, reg_covar=reg_covar,
-                seed=seed, init=init, kmeans_max_iter=kmeans_max_iter, precision=precision)
+                seed=seed, init=init, kmeans_max_iter=kmeans_max_iter, precision=precision, squarem=squarem)
 
 
 def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, seed: int,
-         init: GaussianMixtureModel | _Start | None, kmeans_max_iter: int, precision: EmPrecision
-         ) -> GaussianMixtureModel:
+         init: GaussianMixtureModel | _Start | None, kmeans_max_iter: int, precision: EmPrecision,
+         squarem: bool) -> GaussianMixtureModel:
     """:func:`fit_gmm` on points already validated and centred (a sweep's many fits share them); ``init``
     also takes bare (weights, means, covariances) in input units."""
     if precision not in EM_PRECISIONS:
@@ -413,7 +423,7 @@ def _fit(p: _Points, k: int, *, tol: float, max_iter: int, reg_covar: float, see
     single = precision == "auto" and tol >= gmm_kernels.F32_TOL_MIN and p.n >= gmm_kernels.F32_N_MIN
     if single:
         start = weights.copy(), means.copy(), covs.copy()
-        if SQUAREM:
+        if squarem:
             jumps = np.empty(max_iter, dtype=np.bool_)
             n_iter, n_trace, converged, ok = gmm_kernels.em_f32_squarem(p.xs32, weights, means, covs, tol,
                                                                         max_iter, reg_covar, trace, jumps)
@@ -447,13 +457,14 @@ def fit_gmm_sweep(
     k_min: int = 2,
     k_max: int = 5,
     *,
-    tol: float = 1e-4,
-    max_iter: int = 100,
+    tol: float = TOL,
+    max_iter: int = MAX_ITER,
     seed: int = 0,
-    reg_covar: float = 1e-6,
+    reg_covar: float = REG_COVAR,
     warm: Mapping[int, GaussianMixtureModel] | None = None,
     split_init: bool = True,
     precision: EmPrecision = "auto",
+    squarem: bool = True,
 ) -> GmmSweep:
     """Fit K = k_min..k_max and keep every model; ``best`` is the minimum BIC.
 
@@ -462,8 +473,8 @@ def fit_gmm_sweep(
     model with one component split in two (:func:`_split_component`) and keeps the better BIC: EM only
     finds a local optimum, and this second, cheap start (it begins near convergence) removes most of
     the bad optima a single k-means start falls into. ``split_init=False`` is scikit-learn's single
-    start (``n_init=1``). ``precision`` is :func:`fit_gmm`'s. Raises :class:`InsufficientPointsError` if no
-    K is possible.
+    start (``n_init=1``). ``precision`` and ``squarem`` are :func:`fit_gmm`'s. Raises
+    :class:`InsufficientPointsError` if no K is possible.
     """
     if not 1 <= k_min <= k_max:
         raise GmmError(f"need 1 <= k_min <= k_max; got k_min={k_min}, k_max={k_max}")
@@ -471,7 +482,7 @@ def fit_gmm_sweep(
 
     def fit(k: int, init: GaussianMixtureModel | _Start | None) -> GaussianMixtureModel:
         return _fit(p, k, tol=tol, max_iter=max_iter, reg_covar=reg_covar, seed=seed, init=init,
-                    kmeans_max_iter=100, precision=precision)
+                    kmeans_max_iter=100, precision=precision, squarem=squarem)
 
     models: dict[int, GaussianMixtureModel] = {}
     skipped: list[int] = []
@@ -530,44 +541,11 @@ def _split_parameters(model: GaussianMixtureModel, j: int | None = None) -> _Sta
     return weights, means, covs
 
 
-def fit_gmm_bic(
-    points: object,
-    k_min: int = 2,
-    k_max: int = 5,
-    tol: float = 1e-4,
-    max_iter: int = 100,
-    seed: int = 0,
-    *,
-    split_init: bool = True,
-    precision: EmPrecision = "auto",
-) -> GaussianMixtureModel:
-    """The minimum-BIC full-covariance GMM over K = k_min..k_max (cold start, deterministic by seed).
+def fit_gmm_bic(points: object, k_min: int = 2, k_max: int = 5, **sweep: Any) -> GaussianMixtureModel:
+    """The minimum-BIC full-covariance GMM over K = k_min..k_max: ``fit_gmm_sweep(points, k_min, k_max,
+    **sweep).best`` (cold start unless ``warm`` is given, deterministic by ``seed``).
 
-    Parameters
-    ----------
-    points : array_like, shape (N, 3)
-        Finite points, map frame ENU metres.
-    k_min, k_max : int
-        Range of K, inclusive.
-    tol, max_iter : float, int
-        EM convergence on the mean log-likelihood per point, and the iteration cap.
-    seed : int
-        Initialisation seed.
-    split_init : bool
-        Also start each K from the split K - 1 model and keep the better (see :func:`fit_gmm_sweep`).
-    precision : {"auto", "float64"}
-        Arithmetic of the EM iterations (:data:`EmPrecision`); the BIC is float64 either way.
-
-    Returns
-    -------
-    GaussianMixtureModel
-        ``bic`` is on ``points``; ``responsibilities(points)`` gives (N, K).
-
-    Raises
-    ------
-    InsufficientPointsError
-        If fewer than ``k_min`` points are given.
+    ``bic`` is on ``points``; ``responsibilities(points)`` gives (N, K). Raises
+    :class:`InsufficientPointsError` if fewer than ``k_min`` points are given.
     """
-    sweep = fit_gmm_sweep(points, k_min, k_max, tol=tol, max_iter=max_iter, seed=seed, split_init=split_init,
-                          precision=precision)
-    return sweep.best
+    return fit_gmm_sweep(points, k_min, k_max, **sweep).best

@@ -41,8 +41,8 @@ from numpy.typing import NDArray
 
 from terrain_mapping.core.baselines import KMEANS_READINGS, KmeansReading, averaging_update, kmeans_update
 from terrain_mapping.core.change_regions import ChangeConfig, ChangeRegions
-from terrain_mapping.core.elevation_map import SIGMA_FLOOR_M, ElevationMap, MapUpdates
-from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep
+from terrain_mapping.core.elevation_map import SIGMA_FLOOR_M, TAU_ALT_M, TAU_GAMMA, ElevationMap, MapUpdates
+from terrain_mapping.core.gmm import MAX_ITER, REG_COVAR, TOL, GaussianMixtureModel, GmmError, fit_gmm_sweep
 from terrain_mapping.core.modes import (
     FUSE_ERROR_MODELS,
     METHODS,
@@ -78,12 +78,12 @@ class MapperConfig:
     window_scans: int = param(12, "scans accumulated in the GMM window", low=1, high=1000)
     k_min: int = param(2, "fewest GMM components", low=1, high=20)
     k_max: int = param(5, "most GMM components", low=1, high=20)
-    tol: float = param(1e-4, "EM convergence: change of mean log-likelihood per point", low=0.0,
+    tol: float = param(TOL, "EM convergence: change of mean log-likelihood per point", low=0.0,
                        low_exclusive=True)
-    max_iter: int = param(100, "EM iterations at most", low=1, high=10000)
-    reg_covar: float = param(1e-6, "added to covariance diagonals, m^2", low=0.0, low_exclusive=True)
-    tau_alt: float = param(3.0, "replace: |z - z_cell| must exceed this, metres", low=0.0, live=True)
-    tau_gamma: float = param(0.8, "gamma_max must exceed this to update a cell", low=0.0, high=1.0,
+    max_iter: int = param(MAX_ITER, "EM iterations at most", low=1, high=10000)
+    reg_covar: float = param(REG_COVAR, "added to covariance diagonals, m^2", low=0.0, low_exclusive=True)
+    tau_alt: float = param(TAU_ALT_M, "replace: |z - z_cell| must exceed this, metres", low=0.0, live=True)
+    tau_gamma: float = param(TAU_GAMMA, "gamma_max must exceed this to update a cell", low=0.0, high=1.0,
                              live=True)
     nested: bool = param(True, "try the nested GMM refinement")
     nested_sigma_z_min: float = param(_N.sigma_z_min, "nested: component z std above this, metres", low=0.0)

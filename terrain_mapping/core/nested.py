@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from terrain_mapping.core import gmm
 from terrain_mapping.core.gmm import GaussianMixtureModel, GmmError, fit_gmm_sweep, n_parameters
 from terrain_mapping.domain.config import param, validate
 from terrain_mapping.domain.errors import ConfigError
@@ -167,9 +168,9 @@ def refine_nested(
     points: NDArray[np.float64],
     config: NestedConfig | None = None,
     *,
-    tol: float = 1e-4,
-    max_iter: int = 100,
-    reg_covar: float = 1e-6,
+    tol: float = gmm.TOL,
+    max_iter: int = gmm.MAX_ITER,
+    reg_covar: float = gmm.REG_COVAR,
     seed: int = 0,
     bic_global: float | None = None,
 ) -> NestedResult:

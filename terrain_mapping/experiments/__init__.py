@@ -6,8 +6,9 @@
 ``changes`` (ours: repairing the terrain that changed) run the pure-Python closed loop over the scenarios of
 ``config/experiments/`` for several seeds, and write each table as CSV and Markdown beside the paper's
 numbers, extended with the truth columns of metrics.json.
-:func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of all of them into
-``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs everything and writes it.
+:func:`terrain_mapping.experiments.results_doc.write_results_doc` turns the outputs of every experiment of
+:data:`EXPERIMENTS` into ``docs/results.md``; ``python -m terrain_mapping.experiments all --out DIR`` runs
+everything and writes it.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from terrain_mapping.domain.errors import TerrainMappingError
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult
+from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, ExperimentSetup
 
 __all__ = ["EXPERIMENTS", "ExperimentResult", "run_experiment"]
 
@@ -75,14 +76,10 @@ def run_experiment(
         "table9": table9.run_table9,
     }
     out = Path(out_dir)
+    setup = ExperimentSetup(name, out, scans=scans, seeds=tuple(DEFAULT_SEEDS if seeds is None else seeds),
+                            show_progress=show_progress, workers=workers)
     t0 = time.perf_counter()
-    result = runners[name](
-        out,
-        scans=scans,
-        seeds=tuple(DEFAULT_SEEDS if seeds is None else seeds),
-        show_progress=show_progress,
-        workers=workers,
-    )
+    result = runners[name](setup)
     result.meta["wall_s"] = time.perf_counter() - t0
     result.write()
     log.info("experiment %s: %.1f s", name, result.meta["wall_s"])

@@ -79,7 +79,7 @@ BEST_EFFORT_GRACE_S = 1.0
 LOCKSTEP_STALL_S = 60.0
 
 
-def _prepare_bag_dir(out_dir: Path) -> Path:
+def prepare_bag_dir(out_dir: Path) -> Path:
     bag_dir = out_dir / "bag"
     try:
         if bag_dir.exists():
@@ -112,7 +112,7 @@ def messages_lost(counts: dict[str, int], namespace: str = topics.ROOT_NAMESPACE
     return lost
 
 
-def _realtime_scans(scenario: Scenario) -> int:
+def realtime_scans(scenario: Scenario) -> int:
     if scenario.realtime_duration_s > 0:
         return max(1, round(scenario.realtime_duration_s / scenario.radar.scan_period_s))
     return scenario.scans
@@ -131,7 +131,7 @@ class GraphCores:
 
 
 @dataclass(frozen=True)
-class _Plan:
+class Plan:
     """What both layouts need to run a scenario: its cores, where to record, how long to wait."""
 
     scenario: Scenario
@@ -161,13 +161,13 @@ class _Plan:
 
 
 @dataclass
-class _Outcome:
+class Outcome:
     counts: dict[str, int]
     dropped: int = 0
     domain_id: int | None = None
 
 
-class _Stopped(Exception):
+class Stopped(Exception):
     """A stop signal was noted: the run winds down (raised by the loop itself, never by a handler)."""
 
 
@@ -175,20 +175,20 @@ class _Stopped(Exception):
 AliveCheck = Callable[[], str | None]
 
 
-class _Watch:
+class Watch:
     """The checks of every turn of a spin loop: stop signal, node health, bag writes, domain clash."""
 
     CLASH_PERIOD_S = 0.5
 
-    def __init__(self, plan: _Plan, recorder: BagRecorder, *, node: Node, alive: AliveCheck) -> None:
+    def __init__(self, plan: Plan, recorder: BagRecorder, *, node: Node, alive: AliveCheck) -> None:
         self.plan, self.recorder, self.alive = plan, recorder, alive
         self.domain = DomainWatch(node, namespace=plan.namespace)
         self._next_clash = 0.0
 
     def check(self) -> None:
-        """Raise :class:`_Stopped` or :class:`GraphError` when the run must end now."""
+        """Raise :class:`Stopped` or :class:`GraphError` when the run must end now."""
         if self.plan.stop.requested:
-            raise _Stopped
+            raise Stopped
         if self.recorder.failure is not None:
             raise GraphError(
                 f"recording stopped: {self.recorder.failure}. The run is stopped; the bag "
@@ -207,7 +207,7 @@ class _Watch:
             raise GraphError(clash)
 
 
-def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watch) -> None:
+def spin_until_done(executor: SingleThreadedExecutor, plan: Plan, watch: Watch) -> None:
     scans, progress, timeout_s = plan.scans, plan.progress, plan.timeout_s
     recorder = watch.recorder
     deadline = time.monotonic() + timeout_s
@@ -251,7 +251,7 @@ def _spin_until_done(executor: SingleThreadedExecutor, plan: _Plan, watch: _Watc
         executor.spin_once(timeout_sec=0.02)
 
 
-def _let_live_view_catch_up(executor: SingleThreadedExecutor, plan: _Plan, recorder: BagRecorder,
+def let_live_view_catch_up(executor: SingleThreadedExecutor, plan: Plan, recorder: BagRecorder,
                             timeout_s: float = 1.0) -> None:
     """Spin (at most ``timeout_s``) until the live view has had every message the bag has.
 
@@ -268,7 +268,7 @@ def _let_live_view_catch_up(executor: SingleThreadedExecutor, plan: _Plan, recor
         executor.spin_once(timeout_sec=0.02)
 
 
-def _init_context(plan: _Plan) -> Context:
+def init_context(plan: Plan) -> Context:
     context = Context()
     # No rclpy signal handlers: ours only note a stop (see the module's docstring).
     rclpy.init(context=context, args=[], domain_id=plan.domain_id,
@@ -276,7 +276,7 @@ def _init_context(plan: _Plan) -> Context:
     return context
 
 
-def _close_bag(recorder: BagRecorder | None) -> str | None:
+def close_bag(recorder: BagRecorder | None) -> str | None:
     """Close the bag; never raises. Returns why it could not be closed, or None."""
     if recorder is None:
         return None
@@ -287,7 +287,7 @@ def _close_bag(recorder: BagRecorder | None) -> str | None:
     return None
 
 
-def _teardown_ros(executor: SingleThreadedExecutor, nodes: list[Node], context: Context) -> None:
+def teardown_ros(executor: SingleThreadedExecutor, nodes: list[Node], context: Context) -> None:
     """Executor, nodes, then the context, in that order, each step guarded; never raises."""
     quietly("shutting the executor down", executor.shutdown)
     for node in nodes:
@@ -295,7 +295,7 @@ def _teardown_ros(executor: SingleThreadedExecutor, nodes: list[Node], context: 
     quietly("shutting the context down", lambda: rclpy.try_shutdown(context=context))
 
 
-def _after_teardown(bag_problem: str | None) -> None:
+def after_teardown(bag_problem: str | None) -> None:
     """Raise the bag's close failure, unless another error is already on its way (then log it)."""
     if bag_problem is None:
         return
@@ -305,10 +305,10 @@ def _after_teardown(bag_problem: str | None) -> None:
     raise GraphError(bag_problem)
 
 
-def _spin_realtime(
+def spin_realtime(
     executor: SingleThreadedExecutor,
-    plan: _Plan,
-    watch: _Watch,
+    plan: Plan,
+    watch: Watch,
     *,
     published: Callable[[], int],
     answered: Callable[[], int],

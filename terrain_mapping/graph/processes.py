@@ -21,21 +21,9 @@ from rclpy.node import Node
 from radar_sim.node import SimConfig
 from radar_sim.scenario_terrain import parse_preload_error
 from terrain_mapping.core.modes import SCAN_QUEUE_DEPTH
+from terrain_mapping.graph import lockstep
 from terrain_mapping.graph.domain_watch import RECORDER_NODE
 from terrain_mapping.graph.errors import GraphError
-from terrain_mapping.graph.lockstep import (
-    _after_teardown,
-    _close_bag,
-    _init_context,
-    _let_live_view_catch_up,
-    _Outcome,
-    _Plan,
-    _spin_realtime,
-    _spin_until_done,
-    _Stopped,
-    _teardown_ros,
-    _Watch,
-)
 from terrain_mapping.graph.recorder import BagRecorder
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig
 from terrain_mapping.ros import topics
@@ -123,7 +111,7 @@ def _stop(children: dict[str, subprocess.Popen], stop: StopSignals, grace_s: flo
             proc.wait()
 
 
-def _start_children(plan: _Plan, files: dict[str, Path], *, logs_dir: Path, logs: dict[str, Any],
+def _start_children(plan: lockstep.Plan, files: dict[str, Path], *, logs_dir: Path, logs: dict[str, Any],
                     children: dict[str, subprocess.Popen]) -> None:
     """Start one process per node (into ``children`` as they start, so a failure stops those started)."""
     env = dict(os.environ)
@@ -147,7 +135,7 @@ def _start_children(plan: _Plan, files: dict[str, Path], *, logs_dir: Path, logs
         )
 
 
-def _run_processes(plan: _Plan) -> _Outcome:
+def _run_processes(plan: lockstep.Plan) -> lockstep.Outcome:
     scenario, out_dir = plan.scenario, plan.out_dir
     logs_dir = out_dir / "logs"
     try:
@@ -155,7 +143,7 @@ def _run_processes(plan: _Plan) -> _Outcome:
         logs_dir.mkdir(exist_ok=True)
     except OSError as exc:
         raise GraphError(f"cannot write the node parameter files in {out_dir}: {exc.strerror}") from exc
-    context = _init_context(plan)
+    context = lockstep.init_context(plan)
     domain = context.get_domain_id()
     executor = SingleThreadedExecutor(context=context)
     nodes: list[Node] = []
@@ -183,13 +171,13 @@ def _run_processes(plan: _Plan) -> _Outcome:
                     )
             return None
 
-        watch = _Watch(plan, recorder, node=rec_node, alive=alive)
+        watch = lockstep.Watch(plan, recorder, node=rec_node, alive=alive)
         rec = recorder
         if scenario.mode == "realtime":
             # The mapper runs in another process: the scans it never answered are counted from the
             # recording (a scan the radar published with no stats for it was dropped).
             scan, stats = plan.name(topics.RADAR_SCAN), plan.name(topics.MAPPER_STATS)
-            _spin_realtime(
+            lockstep.spin_realtime(
                 executor,
                 plan,
                 watch,
@@ -199,16 +187,16 @@ def _run_processes(plan: _Plan) -> _Outcome:
             )
             dropped = max(0, recorder.counts[scan] - recorder.counts[stats])
         else:
-            _spin_until_done(executor, plan, watch)
-        _let_live_view_catch_up(executor, plan, recorder)
-    except (_Stopped, ExternalShutdownException):
+            lockstep.spin_until_done(executor, plan, watch)
+        lockstep.let_live_view_catch_up(executor, plan, recorder)
+    except (lockstep.Stopped, ExternalShutdownException):
         pass
     finally:
         # The bag first (a slow node must not keep it open), then the node processes, then ROS.
-        bag_problem = _close_bag(recorder)
+        bag_problem = lockstep.close_bag(recorder)
         _stop(children, plan.stop)
         for f in logs.values():
             f.close()
-        _teardown_ros(executor, nodes, context)
-        _after_teardown(bag_problem)
-    return _Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)
+        lockstep.teardown_ros(executor, nodes, context)
+        lockstep.after_teardown(bag_problem)
+    return lockstep.Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)

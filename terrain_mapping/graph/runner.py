@@ -60,21 +60,21 @@ from terrain_mapping.graph.errors import GraphError
 from terrain_mapping.graph.lockstep import (
     GraphCores,
     GraphRun,
+    Outcome,
+    Plan,
     ProgressFn,
-    _after_teardown,
-    _close_bag,
-    _init_context,
-    _let_live_view_catch_up,
-    _Outcome,
-    _Plan,
-    _prepare_bag_dir,
-    _realtime_scans,
-    _spin_realtime,
-    _spin_until_done,
-    _Stopped,
-    _teardown_ros,
-    _Watch,
+    Stopped,
+    Watch,
+    after_teardown,
+    close_bag,
+    init_context,
+    let_live_view_catch_up,
     messages_lost,
+    prepare_bag_dir,
+    realtime_scans,
+    spin_realtime,
+    spin_until_done,
+    teardown_ros,
 )
 from terrain_mapping.graph.processes import _run_processes
 from terrain_mapping.graph.recorder import BagRecorder
@@ -131,13 +131,13 @@ def run_graph(
     if live is not None and live.namespace != scenario.namespace:
         raise GraphError(f"the live view serves namespace {live.namespace} but the run is in "
                          f"{scenario.namespace}; make the view with namespace={scenario.namespace!r}")
-    bag_dir = _prepare_bag_dir(out_dir)
+    bag_dir = prepare_bag_dir(out_dir)
     world = world or build_world(scenario)
-    scans = scenario.scans if scenario.mode == "lockstep" else _realtime_scans(scenario)
+    scans = scenario.scans if scenario.mode == "lockstep" else realtime_scans(scenario)
     custom = {"scenario": scenario.to_yaml(), "layout": "processes" if processes else "one process"}
     t0 = time.monotonic()
     with StopSignals() as stop:
-        plan = _Plan(scenario=scenario, world=world, out_dir=out_dir, bag_dir=bag_dir, scans=scans,
+        plan = Plan(scenario=scenario, world=world, out_dir=out_dir, bag_dir=bag_dir, scans=scans,
                      custom=custom, progress=progress, timeout_s=timeout_s, stop=stop, domain_id=domain_id,
                      live=live)
         outcome = _run_processes(plan) if processes else _run_in_process(plan)
@@ -174,18 +174,18 @@ def run_cores_in_process(scenario: Scenario, cores: GraphCores, out_dir: str | P
         As :func:`run_graph`.
     """
     out_dir = Path(out_dir)
-    bag_dir = _prepare_bag_dir(out_dir)
+    bag_dir = prepare_bag_dir(out_dir)
     custom = {"scenario": scenario.to_yaml(), "layout": "one process"}
     with StopSignals() as stop:
-        plan = _Plan(scenario=scenario, world=cores, out_dir=out_dir, bag_dir=bag_dir, scans=scenario.scans,
+        plan = Plan(scenario=scenario, world=cores, out_dir=out_dir, bag_dir=bag_dir, scans=scenario.scans,
                      custom=custom, progress=progress, timeout_s=timeout_s, stop=stop, domain_id=domain_id)
         outcome = _run_in_process(plan)
     return bag_dir, outcome.counts, stop.requested
 
 
-def _run_in_process(plan: _Plan) -> _Outcome:
+def _run_in_process(plan: Plan) -> Outcome:
     scenario, world, scans = plan.scenario, plan.world, plan.scans
-    context = _init_context(plan)
+    context = init_context(plan)
     domain = context.get_domain_id()
     executor = SingleThreadedExecutor(context=context)
     nodes: list[Node] = []
@@ -222,7 +222,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
                     )
             return None
 
-        watch = _Watch(plan, recorder, node=rec_node, alive=alive)
+        watch = Watch(plan, recorder, node=rec_node, alive=alive)
         # Listen before joining: another graph's history reaches the recorder in this time, so a run
         # that would clash stops before its nodes answer the other graph's scans.
         listen_until = time.monotonic() + LISTEN_FIRST_S
@@ -255,7 +255,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
 
         sim = radar
         if realtime:
-            _spin_realtime(
+            spin_realtime(
                 executor,
                 plan,
                 watch,
@@ -263,7 +263,7 @@ def _run_in_process(plan: _Plan) -> _Outcome:
                 answered=lambda: rec.counts[plan.name(topics.MAPPER_STATS)] + mapper_node.scans_dropped,
             )
         else:
-            _spin_until_done(executor, plan, watch)
+            spin_until_done(executor, plan, watch)
         final_map = [plan.name(t) for t in (topics.ELEVATION, topics.GRID_MAP)]  # the map, both forms
         before = {t: recorder.counts[t] for t in final_map}
         mapper_node.publish_elevation()
@@ -272,11 +272,11 @@ def _run_in_process(plan: _Plan) -> _Outcome:
             watch.check()
             executor.spin_once(timeout_sec=0.02)
         dropped = mapper_node.scans_dropped
-        _let_live_view_catch_up(executor, plan, recorder)
-    except (_Stopped, ExternalShutdownException):
+        let_live_view_catch_up(executor, plan, recorder)
+    except (Stopped, ExternalShutdownException):
         pass
     finally:
-        bag_problem = _close_bag(recorder)
-        _teardown_ros(executor, nodes, context)
-        _after_teardown(bag_problem)
-    return _Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)
+        bag_problem = close_bag(recorder)
+        teardown_ros(executor, nodes, context)
+        after_teardown(bag_problem)
+    return Outcome(dict(recorder.counts) if recorder else {}, dropped, domain)

@@ -17,9 +17,4 @@ if TYPE_CHECKING:
     from terrain_mapping.report.scan_panel import plot_scan_panel as plot_scan_panel
     from terrain_mapping.report.scan_panel import summary_table as summary_table
 
-__all__, __getattr__ = lazy_face(__name__, {
-    "plot_scan_panel": "scan_panel",
-    "render_bag_views": "bag_views",
-    "summary_table": "scan_panel",
-    "write_run_outputs": "run_report",
-})
+__all__, __getattr__ = lazy_face(__name__, __file__)

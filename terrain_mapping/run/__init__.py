@@ -24,14 +24,4 @@ if TYPE_CHECKING:
     from terrain_mapping.run.scenario import Scenario as Scenario
     from terrain_mapping.run.scenario import load_scenario as load_scenario
 
-__all__, __getattr__ = lazy_face(__name__, {
-    "RunRecord": "run_record",
-    "Scenario": "scenario",
-    "World": "closed_loop",
-    "build_world": "closed_loop",
-    "compute_metrics": "metrics",
-    "load_scenario": "scenario",
-    "replay_bag": "replay",
-    "run_closed_loop": "closed_loop",
-    "run_record_from_bag": "run_record",
-})
+__all__, __getattr__ = lazy_face(__name__, __file__)

@@ -17,10 +17,4 @@ if TYPE_CHECKING:
     from terrain_mapping.sortie.fly import run_sortie_graph as run_sortie_graph
     from terrain_mapping.sortie.moving_world import MovingWorld as MovingWorld
 
-__all__, __getattr__ = lazy_face(__name__, {
-    "MovingWorld": "moving_world",
-    "Sortie": "fly",
-    "load_sortie": "fly",
-    "run_sortie": "fly",
-    "run_sortie_graph": "fly",
-})
+__all__, __getattr__ = lazy_face(__name__, __file__)

@@ -14,8 +14,4 @@ if TYPE_CHECKING:
     from terrain_mapping.sweep.spec import load_sweep_spec as load_sweep_spec
     from terrain_mapping.sweep.sweep import run_sweep as run_sweep
 
-__all__, __getattr__ = lazy_face(__name__, {
-    "load_sweep_spec": "spec",
-    "plan_runs": "plan",
-    "run_sweep": "sweep",
-})
+__all__, __getattr__ = lazy_face(__name__, __file__)

@@ -17,9 +17,4 @@ if TYPE_CHECKING:
     from terrain_mapping.tiles.tile_index import open_tile_index as open_tile_index
     from terrain_mapping.tiles.tile_writer import write_refined_tiles as write_refined_tiles
 
-__all__, __getattr__ = lazy_face(__name__, {
-    "TileCache": "tile_cache",
-    "TileLayerStore": "layer_store",
-    "open_tile_index": "tile_index",
-    "write_refined_tiles": "tile_writer",
-})
+__all__, __getattr__ = lazy_face(__name__, __file__)

@@ -33,3 +33,14 @@ def test_naming_a_package_imports_none_of_its_modules():
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
                          timeout=120)
     assert json.loads(out.stdout) == []
+
+
+def test_a_face_lists_only_the_imports_under_type_checking():
+    from terrain_mapping.domain.lazy_face import face_exports
+
+    source = ("from typing import TYPE_CHECKING\nimport os\nfrom pkg.a import Early\n"
+              "if TYPE_CHECKING:\n    from pkg.b import One as One, two\n"
+              "    from pkg.c import Three as Three\n"
+              "    import pkg.d\n    from . import relative\n"
+              "if other:\n    from pkg.e import Hidden\n")
+    assert face_exports(source) == {"One": "pkg.b", "two": "pkg.b", "Three": "pkg.c"}

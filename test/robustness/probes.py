@@ -3,20 +3,27 @@
 from __future__ import annotations
 
 import dataclasses
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from terrain_mapping_msgs.msg import AzimuthCommand, GridUpdate, MapperStats, RadarScan
+from terrain_mapping_msgs.msg import AzimuthCommand, ElevationGrid, GridUpdate, MapperStats, RadarScan
 
+from scan_controller.node import ScanControllerNode
+from scan_controller.policy import ControllerConfig
+from terrain_mapping.nodes.terrain_mapper import MapNodeConfig, TerrainMapperNode
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.conversions import node_statuses_from_msg, radar_scan_msg
 from terrain_mapping.ros.diagnostics import NodeStatus
 
-from ..ros_helpers import spin_until
+from ..ros_helpers import ros_session, spin_until
 
 
 class Probe:
-    """Publishes scans, stats and commands; collects everything the nodes publish, diagnostics included."""
+    """Publishes scans, stats and commands; collects everything the nodes publish, diagnostics included
+    (``elevation``: each ElevationGrid with the monotonic time it came)."""
 
     def __init__(self, context, executor) -> None:
         self.node = Node("robustness_probe", context=context)
@@ -26,6 +33,7 @@ class Probe:
         self.commands: list[AzimuthCommand] = []
         self.scans: list[RadarScan] = []
         self.diagnostics: list[DiagnosticArray] = []
+        self.elevation: list[tuple[float, ElevationGrid]] = []
         pub = self.node.create_publisher
         self.scan_pub = pub(RadarScan, topics.RADAR_SCAN, topics.qos_for_topic(topics.RADAR_SCAN))
         self.stats_pub = pub(MapperStats, topics.MAPPER_STATS, topics.qos_for_topic(topics.MAPPER_STATS))
@@ -33,15 +41,15 @@ class Probe:
             AzimuthCommand, topics.AZIMUTH_COMMAND, topics.qos_for_topic(topics.AZIMUTH_COMMAND)
         )
         for msg_type, topic, sink in (
-            (MapperStats, topics.MAPPER_STATS, self.stats),
-            (GridUpdate, topics.GRID_UPDATES, self.updates),
-            (AzimuthCommand, topics.AZIMUTH_COMMAND, self.commands),
-            (RadarScan, topics.RADAR_SCAN, self.scans),
-            (DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics),
+            (MapperStats, topics.MAPPER_STATS, self.stats.append),
+            (GridUpdate, topics.GRID_UPDATES, self.updates.append),
+            (AzimuthCommand, topics.AZIMUTH_COMMAND, self.commands.append),
+            (RadarScan, topics.RADAR_SCAN, self.scans.append),
+            (DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append),
+            (ElevationGrid, topics.ELEVATION, lambda m: self.elevation.append((time.monotonic(), m))),
         ):
-            self.node.create_subscription(
-                msg_type, topic, sink.append, topics.qos_for_topic(topic, role="subscriber")
-            )
+            self.node.create_subscription(msg_type, topic, sink,
+                                          topics.qos_for_topic(topic, role="subscriber"))
 
     def statuses(self, node_name: str) -> list[NodeStatus]:
         """Every status ``node_name`` published so far, in order."""
@@ -53,6 +61,32 @@ class Probe:
         """Wait until the probe's ``publisher_attr`` publisher is matched by a reader."""
         publisher = getattr(self, publisher_attr)
         assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout_s=timeout_s)
+
+
+@contextmanager
+def probed_mapper(world, **node_config: object) -> Iterator[tuple[TerrainMapperNode, Probe, object]]:
+    """``(mapper, probe, executor)`` in a fresh ROS session: a mapper node on ``world`` (``map.*`` from
+    ``node_config``) and a probe whose scan publisher it reads (matched already)."""
+    with ros_session() as (context, executor):
+        mapper = TerrainMapperNode(mapper=world.mapper, grid=world.grid, context=context,
+                                   node_config=MapNodeConfig(**node_config))
+        executor.add_node(mapper)
+        probe = Probe(context, executor)
+        probe.wait_for(executor, "scan_pub")
+        yield mapper, probe, executor
+
+
+@contextmanager
+def probed_controller(config: ControllerConfig | None = None
+                      ) -> Iterator[tuple[ScanControllerNode, Probe, object]]:
+    """``(controller, probe, executor)`` in a fresh ROS session: a scan_controller node (``config`` its
+    parameters' defaults) and a probe whose stats publisher it reads (matched already)."""
+    with ros_session() as (context, executor):
+        controller = ScanControllerNode(config=config, context=context)
+        executor.add_node(controller)
+        probe = Probe(context, executor)
+        probe.wait_for(executor, "stats_pub")
+        yield controller, probe, executor
 
 
 def scan_msg(world, scan_id: int, *, limit_deg: float = 1.0) -> RadarScan:

@@ -24,6 +24,7 @@ from terrain_mapping.sortie.moving_world import MovingWorld, window_grid
 from terrain_mapping.tiles.layer_store import CHANGE_LAYER_NAMES, LAYER_NAMES, TileLayerStore
 from terrain_mapping.tiles.tile_cache import TileCache
 
+from ..robustness.cli_process import own_domain
 from ..tiles.tiles import mosaic, mosaic_dem, write_dted_tiles
 
 SOUTH, WEST = 36, -85  # the mosaic: 2 x 2 cells, corner at (37 N, 84 W)
@@ -246,7 +247,8 @@ def test_a_re_anchoring_in_the_middle_of_a_window_gives_the_same_model_as_none(r
 
 
 def test_fly_runs_a_sortie_file_and_reports_its_figures(tiles: dict[str, Path], tmp_path: Path,
-                                                       capsys: pytest.CaptureFixture[str]) -> None:
+                                                       capsys: pytest.CaptureFixture[str],
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     import yaml
 
     from terrain_mapping.cli import main
@@ -264,6 +266,9 @@ def test_fly_runs_a_sortie_file_and_reports_its_figures(tiles: dict[str, Path], 
     assert summary["scans"] == 40 and summary["reanchorings"] >= 2 and summary["cells_updated"] == 0
     assert summary["tiles"] == [] and summary["sortie"]["mapper"]["update_rule"] == "fuse"
     assert "40 scans" in capsys.readouterr().out
+    # A graph of its own domain: the suite's domain may hold other tests' nodes (a whole graph beside them
+    # is another graph on the domain, which the run refuses).
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(own_domain()))
     assert main(["fly", str(path), "--out", str(tmp_path / "graph"), "--graph"]) == 0
     assert (tmp_path / "graph" / "bag" / "metadata.yaml").is_file()
     assert "through the lockstep graph" in capsys.readouterr().out
@@ -292,7 +297,7 @@ def test_the_lockstep_graph_flies_a_sortie_to_the_map_the_pure_loop_makes(tiles:
 
     s = _sortie(tiles["dted"], CORNER_ROUTE, 60)
     loop = run_sortie(s, tmp_path / "loop", record_updates=True, tiles_out=False, keep_store=True)
-    graph = run_sortie_graph(s, tmp_path / "graph", tiles_out=False, keep_store=True)
+    graph = run_sortie_graph(s, tmp_path / "graph", tiles_out=False, keep_store=True, domain_id=own_domain())
     moves = len(loop.placements) - 1
     assert moves >= 3 and graph.radar_placements == graph.map_placements == moves
     assert not graph.interrupted and graph.message_counts[bag_topics.MAPPER_STATS] == 60

@@ -27,11 +27,12 @@ import numpy as np
 
 from terrain_mapping.core.baselines import KMEANS_READINGS
 from terrain_mapping.experiments.paper.published import TABLE9
-from terrain_mapping.experiments.runner import DEFAULT_SEEDS, ExperimentResult, PendingRun, Runner, RunOutcome
+from terrain_mapping.experiments.runner import ExperimentResult, ExperimentSetup, PendingRun, RunOutcome
 from terrain_mapping.experiments.seed_stats import CELL_CHANGE_KEYS, TRUTH_KEYS, seed_row
 from terrain_mapping.experiments.tables import (
     Table,
     change_cells,
+    change_headers,
     fmt,
     fmt_pm,
     fmt_seeds,
@@ -80,19 +81,13 @@ TRUTHS: tuple[tuple[str, bool, dict[str, float], str], ...] = (
 _KEYS = (*CELL_CHANGE_KEYS, "runtime_ms.mean", "runtime_ms.p95", *TRUTH_KEYS)
 
 
-def run_table9(
-    out_dir: Path,
-    *,
-    scans: int | None = None,
-    seeds: tuple[int, ...] = DEFAULT_SEEDS,
-    show_progress: bool = True,
-    workers: int | None = None,
-) -> ExperimentResult:
-    """Run the Table 9 experiment into ``out_dir`` and return its result (not yet written)."""
+def run_table9(setup: ExperimentSetup) -> ExperimentResult:
+    """Run the Table 9 experiment into ``setup.out_dir`` and return its result (not yet written)."""
+    out_dir, seeds = setup.out_dir, setup.seeds
     runs: dict[str, list[RunOutcome]]
     plan = [(m, truth) for truth in TRUTHS for m in METHODS]
     total = len(plan) * len(seeds)
-    runner = Runner(out_dir, total, "table9", scans=scans, show_progress=show_progress, workers=workers)
+    runner = setup.runner(total)
     with runner:
         pending: dict[str, list[PendingRun]] = {}
         for (_, tag, mapper, policy, _), (_, paper_truth, artefacts, suffix) in plan:
@@ -122,12 +117,7 @@ def run_table9(
             [
                 name,
                 truth,
-                *change_cells(
-                    row,
-                    paper_updates=p.get("total_updates"),
-                    paper_mean=p.get("mean_change_m"),
-                    paper_max=p.get("max_change_m"),
-                ),
+                *change_cells(row, p),
                 fmt_pm(row, "runtime_ms_mean", 1),
                 fmt(1e3 * p["runtime_s"], 1) if p else "n/a",
                 *truth_cells(row),
@@ -136,13 +126,7 @@ def run_table9(
     headers = [
         "method",
         "truth",
-        "total updates",
-        "(paper)",
-        "distinct cells",
-        "mean change (m)",
-        "(paper)",
-        "max change (m)",
-        "(paper)",
+        *change_headers(),
         "runtime (ms/scan)",
         "(paper)",
         *truth_headers(),
@@ -157,14 +141,8 @@ def run_table9(
         "range, uniform within ±300 m (radar.outlier_rate = 0.02), to test whether γ suppresses extreme "
         "updates."
     )
-    table = Table(
-        name="table9",
-        title="Table 9: comparison of methods",
-        rows=rows,
-        headers=headers,
-        cells=cells,
-        note=note,
-    )
+    table = Table(name="table9", title="Table 9: comparison of methods", rows=rows, headers=headers,
+                  cells=cells, note=note)
     figures = {
         "Fig. 12: updated grids and azimuth command per scan for each method": _fig12(
             out_dir / "figures", runs
@@ -177,7 +155,7 @@ def run_table9(
         "radar_preset": "paper",
         "first_seed_scans": {tag: _scan_series(outs[0]) for tag, outs in runs.items()},
     }
-    return ExperimentResult(name="table9", out_dir=out_dir, tables=[table], figures=figures, meta=meta)
+    return setup.result(tables=[table], figures=figures, meta=meta)
 
 
 def _scan_series(run: RunOutcome) -> dict[str, list[Any]]:
