@@ -128,6 +128,32 @@ def test_a_domain_with_a_participant_is_seen_as_in_use_and_passed_over():
         rclpy.try_shutdown(context=context)
 
 
+def test_a_run_joining_a_domain_with_participants_listens_until_it_meets_them(scenario, terrain, tmp_path,
+                                                                            caplog):
+    """On a domain a participant already holds, the run's nodes join only once its recorder has met that
+    participant's node (or after LISTEN_OCCUPIED_S); a node that is not a graph does not stop it."""
+    domain = own_domain()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        viewer = Node("a_viewer", context=context)  # a participant of the domain, not a graph
+        assert domain_in_use(domain)
+        short = scenario.with_overrides(scans=4)
+        with caplog.at_level("INFO", logger="terrain_mapping.graph.runner"):
+            run = run_graph(short, tmp_path / "held", world=build_world(short, terrain=terrain),
+                            domain_id=domain, timeout_s=120)
+        assert not run.interrupted and run.message_counts[bag_topics.MAPPER_STATS] == 4
+        assert f"ROS domain {domain} has other participants" in caplog.text
+        caplog.clear()
+        viewer.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    with caplog.at_level("INFO", logger="terrain_mapping.graph.runner"):
+        run_graph(short, tmp_path / "free", world=build_world(short, terrain=terrain), domain_id=own_domain(),
+                  timeout_s=120)
+    assert "has other participants" not in caplog.text
+
+
 def test_the_watch_names_a_foreign_publisher_and_a_node_name_publishing_twice():
     context = Context()
     rclpy.init(context=context, domain_id=own_domain())
