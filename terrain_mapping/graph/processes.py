@@ -28,7 +28,7 @@ from terrain_mapping.graph.recorder import BagRecorder
 from terrain_mapping.nodes.terrain_mapper import MapNodeConfig
 from terrain_mapping.ros import topics
 from terrain_mapping.ros.node_main import SUPERVISOR_PID_ENV, StopSignals
-from terrain_mapping.ros.topics import node_fqn
+from terrain_mapping.ros.params import params_file_section
 from terrain_mapping.run.scenario import Scenario
 
 __all__ = []
@@ -40,8 +40,9 @@ log = logging.getLogger(__name__)
 def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Path]:
     """Write the resolved scenario and one ROS parameter file per node; returns node → file.
 
-    Each file is keyed by the node's fully qualified name (``/uav1/radar_sim``): a file keyed by the
-    bare name applies to that node in the root namespace only.
+    Each file is laid out as the generated ones in ``config/`` (``/**/<node>``,
+    :func:`~terrain_mapping.ros.params.params_file_section`), so it applies to the node in the run's
+    namespace too.
     """
     pdir = out_dir / "params"
     pdir.mkdir(parents=True, exist_ok=True)
@@ -81,8 +82,7 @@ def _params_files(scenario: Scenario, out_dir: Path, scans: int) -> dict[str, Pa
     files = {}
     for node, values in params.items():
         path = pdir / f"{node}.yaml"
-        fqn = node_fqn(node, scenario.namespace)
-        path.write_text(yaml.safe_dump({fqn: {"ros__parameters": values}}, sort_keys=False))
+        path.write_text(yaml.safe_dump(params_file_section(node, values), sort_keys=False))
         files[node] = path
     return files
 

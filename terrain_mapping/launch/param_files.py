@@ -20,8 +20,9 @@ import yaml
 
 from terrain_mapping.core.modes import RUN_MODES, SCAN_QUEUE_DEPTH, RunMode
 from terrain_mapping.domain.config import field_specs
+from terrain_mapping.ros.params import ANY_NAMESPACE
 
-__all__ = ["ANY_NAMESPACE", "EXAMPLES", "NODE_PARAMS", "render", "render_mode", "write_all"]
+__all__ = ["EXAMPLES", "NODE_PARAMS", "render", "render_mode", "write_all"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
@@ -36,8 +37,6 @@ def _node_params() -> dict[str, list[tuple[str, type]]]:
 
 
 NODE_PARAMS = _node_params
-#: The key prefix that makes a parameter file's section apply to its node in any namespace.
-ANY_NAMESPACE = "/**/"
 #: Example values written instead of an empty default, so each file runs a node as it is, from any working
 #: directory: a package:// path names the file in the installed package's share directory.
 EXAMPLES = {

@@ -35,7 +35,18 @@ from rclpy.parameter import Parameter
 from terrain_mapping.domain.config import FieldSpec, coerce_values, field_specs
 from terrain_mapping.domain.errors import ConfigError
 
-__all__ = ["LiveParameters", "LiveSection", "build_config", "declare_config", "descriptor_for"]
+__all__ = ["ANY_NAMESPACE", "LiveParameters", "LiveSection", "build_config", "declare_config",
+           "descriptor_for", "params_file_section"]
+
+#: The key prefix that makes a parameter file's section apply to its node in any namespace
+#: (``-r __ns:=/uav1``); a bare ``<node>:`` key would match the node in the root namespace only.
+ANY_NAMESPACE = "/**/"
+
+
+def params_file_section(node: str, values: dict[str, Any]) -> dict[str, Any]:
+    """The section of a ``--params-file`` that gives ``node`` (in any namespace) ``values``: the one layout
+    of the project's parameter files, the generated ``config/`` ones and a run's own."""
+    return {f"{ANY_NAMESPACE}{node}": {"ros__parameters": dict(values)}}
 
 T = TypeVar("T")
 

@@ -93,7 +93,7 @@ def test_one_process_per_node_gives_the_same_metrics_as_one_process(
             assert m_proc[key] == m_one[key], key
     assert m_one["scans"] == scenario.scans and m_one["total_updates"] > 0
     params = yaml.safe_load((tmp_path / "params" / "terrain_mapper.yaml").read_text())
-    assert params["/terrain_mapper"]["ros__parameters"]["mapper.seed"] == scenario.mapper.seed
+    assert params["/**/terrain_mapper"]["ros__parameters"]["mapper.seed"] == scenario.mapper.seed
 
 
 def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
@@ -104,7 +104,7 @@ def test_a_node_process_that_dies_fails_the_run_naming_it_and_leaves_no_child(
     def bad_mapper_params(*args, **kwargs):
         files = real_params_files(*args, **kwargs)
         data = yaml.safe_load(files["terrain_mapper"].read_text())
-        data["/terrain_mapper"]["ros__parameters"]["mapper.tau_gamma"] = 7.5  # allowed [0, 1]
+        data["/**/terrain_mapper"]["ros__parameters"]["mapper.tau_gamma"] = 7.5  # allowed [0, 1]
         files["terrain_mapper"].write_text(yaml.safe_dump(data))
         return files
 

@@ -10,7 +10,8 @@ from rclpy.context import Context
 from scan_controller.node import ScanControllerNode
 from terrain_mapping.core.modes import RUN_MODES, SCAN_QUEUE_DEPTH
 from terrain_mapping.domain.config import field_specs
-from terrain_mapping.launch.param_files import ANY_NAMESPACE, CONFIG_DIR, NODE_PARAMS, render, render_mode
+from terrain_mapping.launch.param_files import CONFIG_DIR, NODE_PARAMS, render, render_mode
+from terrain_mapping.ros.params import ANY_NAMESPACE
 
 
 def test_the_parameter_files_in_config_are_generated_from_the_code():

@@ -13,8 +13,8 @@ from rclpy.context import Context
 
 from radar_sim.node import RadarSimNode
 from terrain_mapping.domain.errors import ConfigError
-from terrain_mapping.launch.param_files import ANY_NAMESPACE
 from terrain_mapping.ros.package_paths import PACKAGE_SCHEME, resolve_path
+from terrain_mapping.ros.params import ANY_NAMESPACE
 
 from ..helpers import REPO
 from ..install_layout import PACKAGE, lay_out_prefix, setup_declarations
