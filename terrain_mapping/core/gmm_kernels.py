@@ -85,6 +85,7 @@ LN2_HI = 0.6931471803691238  # ln 2 in two parts (Cody-Waite): LN2_HI has 21 tra
 LN2_LO = 1.9082149292705877e-10  # n * LN2_HI is exact for the |n| <= 1010 of exp_block()
 
 
+# ---- Cholesky factors, densities and the M-step -------------------------------------------------------
 @njit(inline="always")
 def cholesky3(covs, k):  # pragma: no cover - compiled
     """The Cholesky factor ``L`` of the 3x3 covariance ``covs[k]`` (only its lower triangle is read).
@@ -277,6 +278,7 @@ def m_step(nk, sx, sxx, reg, n, weights, means, covs):  # pragma: no cover - com
         weights[k] = nk[k] / total
 
 
+# ---- the float64 E-step, score and log-likelihood ----------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH)
 def exp_block(v, nb, out, ebits, efloat):  # pragma: no cover - compiled
     """``out[j] = exp(v[j])`` for ``j < nb`` and ``v[j] <= 0`` (error about 1 ulp).
@@ -453,6 +455,7 @@ def log_likelihood(xs, weights, means, pc, logdet):  # pragma: no cover - compil
     return total
 
 
+# ---- the float64 EM (em) and the M-step of hard labels -----------------------------------------------
 @njit(inline="always")
 def block_moments(x0, x1, x2, nb, mu, k, lp, inv, zero, nk, sx, sxx):  # pragma: no cover - compiled
     """Add the block's responsibility-weighted moments of component ``k`` about ``mu[k]`` to the float64
